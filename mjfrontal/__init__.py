@@ -1,0 +1,8 @@
+"""mjfrontal: simulator, agents and benchmark for frontal-view person shooting with drones.
+
+Re-implements Passalis & Tefas, "Deep Reinforcement Learning for Frontal View Person Shooting using Drones",
+EAIS 2018, on a MuJoCo-flown quadrotor. Importing the package registers the ``mjfrontal/`` Gymnasium ids.
+"""
+from . import envs  # noqa: F401  (registers the env ids)
+
+__version__ = "0.1.0"

@@ -1,0 +1,52 @@
+"""FaceSet: the face images of every series and pose, the one thing every backend and agent reads."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grid import GRID_POSE_INDEX, POSE_INDEX, person_of, split_series
+
+
+@dataclass(frozen=True)
+class FaceSet:
+    """Face crops (the agent's 64x64 input) and large views (for display) of every series and HPID pose.
+
+    crops: (n_series, 93, 64, 64, 3) uint8 RGB, poses ordered as ``grid.POSES``.
+    views: (n_series, 93, V, V, 3) uint8 RGB, the whole frame resized for display.
+    """
+
+    crops: np.ndarray
+    views: np.ndarray
+    source: str
+
+    def __post_init__(self):
+        if self.crops.ndim != 5 or self.crops.shape[1:] != (len(POSE_INDEX), 64, 64, 3):
+            raise ValueError(f"crops must have shape (n_series, 93, 64, 64, 3), got {self.crops.shape}")
+        if self.views.shape[:2] != self.crops.shape[:2]:
+            raise ValueError(f"views {self.views.shape} and crops {self.crops.shape} disagree on series/poses")
+        # The MDP grid as one contiguous array: (n_series, 7, 13, 64, 64, 3).
+        object.__setattr__(self, "grid", np.ascontiguousarray(self.crops[:, np.asarray(GRID_POSE_INDEX)]))
+
+    @property
+    def n_series(self) -> int:
+        return self.crops.shape[0]
+
+    @property
+    def n_persons(self) -> int:
+        return person_of(self.n_series - 1)
+
+    def crop(self, series: int, tilt: int, pan: int) -> np.ndarray:
+        return self.crops[series, self._pose(tilt, pan)]
+
+    def view(self, series: int, tilt: int, pan: int) -> np.ndarray:
+        return self.views[series, self._pose(tilt, pan)]
+
+    def splits(self, train_persons: int | None = None) -> dict[str, tuple[int, ...]]:
+        return split_series(self.n_persons, train_persons)
+
+    def _pose(self, tilt: int, pan: int) -> int:
+        try:
+            return POSE_INDEX[(int(tilt), int(pan))]
+        except KeyError:
+            raise KeyError(f"no HPID pose tilt={tilt}, pan={pan}") from None

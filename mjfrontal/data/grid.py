@@ -1,0 +1,55 @@
+"""The pose grid of the Head Pose Image Database and the paper's MDP.
+
+HPID (Pointing'04) holds 93 poses per series: tilt in {-60, -30, -15, 0, 15, 30, 60} crossed with pan in
+{-90, -75, ..., 90}, plus the two extreme tilts -90 and +90 (pan 0 only). The paper's MDP uses the 7 x 13 = 91
+poses of the inner grid.
+"""
+from __future__ import annotations
+
+import math
+
+TILTS: tuple[int, ...] = (-60, -30, -15, 0, 15, 30, 60)
+PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
+EXTREME_TILTS: tuple[int, ...] = (-90, 90)
+TILT_INDEX: dict[int, int] = {t: i for i, t in enumerate(TILTS)}
+PAN_INDEX: dict[int, int] = {p: i for i, p in enumerate(PANS)}
+
+# Every pose of a series in the order of the HPID file index II (00..92).
+POSES: tuple[tuple[int, int], ...] = (
+    ((-90, 0),) + tuple((t, p) for t in TILTS for p in PANS) + ((90, 0),)
+)
+POSE_INDEX: dict[tuple[int, int], int] = {pose: i for i, pose in enumerate(POSES)}
+# POSES index of grid cell (tilt index, pan index).
+GRID_POSE_INDEX: tuple[tuple[int, ...], ...] = tuple(
+    tuple(POSE_INDEX[(t, p)] for p in PANS) for t in TILTS
+)
+FRONTAL = (TILTS.index(0), PANS.index(0))
+SERIES_PER_PERSON = 2
+
+
+def series_id(person: int, series: int) -> int:
+    """Series index used throughout: person p (1-based), series s (1 or 2) -> 2(p-1) + (s-1)."""
+    if person < 1 or series not in (1, 2):
+        raise ValueError(f"person must be >= 1 and series 1 or 2, got person={person}, series={series}")
+    return SERIES_PER_PERSON * (person - 1) + (series - 1)
+
+
+def person_of(series: int) -> int:
+    """The 1-based person (subject) id of a series index."""
+    return series // SERIES_PER_PERSON + 1
+
+
+def split_series(n_persons: int, train_persons: int | None = None) -> dict[str, tuple[int, ...]]:
+    """Train/test split by person, as in the paper: the first persons train, the rest test.
+
+    With the 15 persons of HPID the default is persons 1-10 (series 0..19) for train and 11-15 (series 20..29)
+    for test; other sizes keep the same two-thirds ratio.
+    """
+    if n_persons < 2:
+        raise ValueError(f"a train/test split needs at least 2 persons, got {n_persons}")
+    if train_persons is None:
+        train_persons = math.ceil(2 * n_persons / 3)
+    if not 1 <= train_persons < n_persons:
+        raise ValueError(f"train_persons must be in [1, {n_persons - 1}], got {train_persons}")
+    cut = SERIES_PER_PERSON * train_persons
+    return {"train": tuple(range(cut)), "test": tuple(range(cut, SERIES_PER_PERSON * n_persons))}

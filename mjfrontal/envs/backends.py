@@ -1,0 +1,73 @@
+"""Observation backends: what the drone camera sees at a pose.
+
+``lookup`` replays the face images directly (the paper's own simulator). ``mujoco`` flies a simulated
+quadrotor and renders its gimbal camera (``mjfrontal.sim``). Both speak the same protocol, in degrees.
+"""
+from __future__ import annotations
+
+from typing import Protocol
+
+import numpy as np
+
+from ..data.grid import PAN_INDEX, TILT_INDEX
+from ..data import PANS, TILTS, FaceSet
+
+
+class Backend(Protocol):
+    def reset(self, series: int, tilt: float, pan: float) -> None: ...
+    def move_to(self, tilt: float, pan: float) -> dict: ...
+    def pose(self) -> tuple[float, float]: ...
+    def observation(self) -> np.ndarray: ...
+    def view(self) -> np.ndarray: ...
+    def close(self) -> None: ...
+
+
+
+
+def nearest_index(values: tuple[int, ...], x: float) -> int:
+    return min(range(len(values)), key=lambda i: abs(values[i] - x))
+
+
+class LookupBackend:
+    """Image replay: the observation at a pose is the face crop of the nearest grid pose."""
+
+    def __init__(self, faces: FaceSet):
+        self.faces = faces
+        self._series, self._tilt, self._pan = 0, 0.0, 0.0
+        self._ti, self._pi = 0, 0
+
+    def reset(self, series: int, tilt: float, pan: float) -> None:
+        self._series = series
+        self.move_to(tilt, pan)
+
+    def move_to(self, tilt: float, pan: float) -> dict:
+        self._tilt, self._pan = tilt, pan
+        ti, pi = TILT_INDEX.get(tilt), PAN_INDEX.get(pan)  # grid poses: the fast path
+        self._ti = nearest_index(TILTS, tilt) if ti is None else ti
+        self._pi = nearest_index(PANS, pan) if pi is None else pi
+        return {}
+
+    def pose(self) -> tuple[float, float]:
+        return self._tilt, self._pan
+
+    def observation(self) -> np.ndarray:
+        return self.faces.grid[self._series, self._ti, self._pi].copy()
+
+    def view(self) -> np.ndarray:
+        return np.array(self.faces.view(self._series, TILTS[self._ti], PANS[self._pi]))
+
+    def close(self) -> None:
+        pass
+
+
+BACKENDS = ("lookup", "mujoco")
+
+
+def make_backend(name: str, faces: FaceSet) -> Backend:
+    if name == "lookup":
+        return LookupBackend(faces)
+    if name == "mujoco":
+        from ..sim.backend import MujocoBackend  # imports MuJoCo's GL only when asked for
+
+        return MujocoBackend(faces.grid)
+    raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")

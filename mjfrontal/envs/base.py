@@ -1,0 +1,97 @@
+"""The base env: owns the face data, the observation backend, the episode's series and its reward."""
+from __future__ import annotations
+
+import os
+
+import cv2
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from ..data import FaceSet, load_faces, person_of
+from .backends import BACKENDS, Backend, make_backend
+from .reward import EpisodeReward, frontal_error
+
+SPLITS = ("train", "test", "all")
+
+
+class FrontalShotBase(gym.Env):
+    """Shared machinery of the frontal-shot envs; subclasses define the action space and ``step``.
+
+    Args:
+        faces / hpid: the face data (a FaceSet, or the HPID folder; else $MJFRONTAL_HPID).
+        split: which series an episode may start in: "train" (persons 1-10 of HPID), "test" or "all".
+        series: an explicit tuple of series indices (overrides ``split``).
+        train_persons: persons in the train split (default: two thirds, i.e. 10 of HPID's 15).
+        backend: "lookup" (image replay) or "mujoco" (flown and rendered).
+        reward: "reference" (the authors' code, default) or "paper" (Eq. 8 as written).
+        target: the desired (tilt, pan) of the shot; (0, 0) is frontal.
+        max_episode_steps: episodes are truncated after this many actions (50 in training, 20 in evaluation).
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+
+    def __init__(self, faces: FaceSet | None = None, hpid: str | os.PathLike | None = None, split: str = "train",
+                 series: tuple[int, ...] | None = None, train_persons: int | None = None,
+                 backend: str = "lookup", reward: str = "reference", target: tuple[float, float] = (0.0, 0.0),
+                 max_episode_steps: int = 50, render_mode: str | None = None, cache_dir: str | None = None):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if max_episode_steps < 1:
+            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        self.faces = load_faces(faces, hpid, cache_dir=cache_dir)
+        self.series_pool = self._series_pool(split, series, train_persons)
+        self.reward_fn = EpisodeReward(reward)
+        self.target = (float(target[0]), float(target[1]))
+        self.max_episode_steps = int(max_episode_steps)
+        self.render_mode = render_mode
+        self.backend_name = backend
+        self.backend: Backend = make_backend(backend, self.faces)
+        self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
+        self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
+        self.last_action = "none"
+
+    def _series_pool(self, split: str, series, train_persons) -> tuple[int, ...]:
+        if series is not None:
+            pool = tuple(int(s) for s in series)
+            bad = [s for s in pool if not 0 <= s < self.faces.n_series]
+            if not pool or bad:
+                raise ValueError(f"series must be a non-empty list in [0, {self.faces.n_series - 1}], got {series}")
+            return pool
+        if split == "all":
+            return tuple(range(self.faces.n_series))
+        if split not in SPLITS:
+            raise ValueError(f"split must be one of {SPLITS}, got {split!r}")
+        return self.faces.splits(train_persons)[split]
+
+    def error(self, tilt: float, pan: float) -> float:
+        return frontal_error(tilt, pan, self.target)
+
+    def _start(self, series: int, tilt: float, pan: float) -> tuple[np.ndarray, dict]:
+        if not 0 <= series < self.faces.n_series:
+            raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")
+        self.series, self.tilt, self.pan, self.steps = int(series), float(tilt), float(pan), 0
+        self.last_action = "none"
+        self.backend.reset(self.series, self.tilt, self.pan)
+        self.reward_fn.reset(self.error(self.tilt, self.pan))
+        return self.backend.observation(), self._info()
+
+    def _info(self, **extra) -> dict:
+        return {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
+                "series": self.series, "subject": person_of(self.series), **extra}
+
+    def render(self) -> np.ndarray | None:
+        if self.render_mode != "rgb_array":
+            return None
+        frame = np.ascontiguousarray(self.backend.view())
+        scale = frame.shape[0] / 256
+        for row, text in enumerate((f"Tilt/Pan: {self.tilt:+.0f}/{self.pan:+.0f}", f"Action: {self.last_action}")):
+            org = (int(10 * scale), int((25 + 25 * row) * scale))
+            cv2.putText(frame, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 2, cv2.LINE_AA)
+            cv2.putText(frame, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 0), 1, cv2.LINE_AA)
+        return frame
+
+    def close(self) -> None:
+        self.backend.close()

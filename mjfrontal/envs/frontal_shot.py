@@ -1,0 +1,65 @@
+"""The paper's MDP: five discrete moves on the HPID pose grid."""
+from __future__ import annotations
+
+import numpy as np
+from gymnasium import spaces
+
+from ..data.grid import PAN_INDEX, TILT_INDEX
+from ..data import PANS, TILTS
+from .base import FrontalShotBase
+
+# The authors' action order, so their weights run unchanged: (name, tilt index step, pan index step).
+ACTIONS = (("stay", 0, 0), ("up", -1, 0), ("down", 1, 0), ("left", 0, -1), ("right", 0, 1))
+
+
+class FrontalShotEnv(FrontalShotBase):
+    """Discrete(5): 0 stay, 1 up (tilt index -1), 2 down (+1), 3 left (pan index -1), 4 right (+1).
+
+    A move past a grid end leaves the pose unchanged. Episodes are truncated, never terminated.
+    ``reset(options={"series": i, "tilt": t, "pan": p})`` sets the start (grid degrees); any key left out
+    is drawn from the env's seeded generator.
+    """
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.action_space = spaces.Discrete(len(ACTIONS))
+        self.tilt_index, self.pan_index = 0, 0
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        options = dict(options or {})
+        unknown = set(options) - {"series", "tilt", "pan"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected 'series', 'tilt', 'pan'")
+        if "series" in options:
+            series = options["series"]
+        else:
+            series = self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
+        self.tilt_index = _grid_index(options, "tilt", TILT_INDEX, self.np_random)
+        self.pan_index = _grid_index(options, "pan", PAN_INDEX, self.np_random)
+        obs, info = self._start(int(series), TILTS[self.tilt_index], PANS[self.pan_index])
+        return obs, info
+
+    def step(self, action):
+        if not self.action_space.contains(action):
+            raise ValueError(f"action must be an int in [0, {len(ACTIONS) - 1}], got {action!r}")
+        name, d_tilt, d_pan = ACTIONS[int(action)]
+        ti = min(max(self.tilt_index + d_tilt, 0), len(TILTS) - 1)
+        pi = min(max(self.pan_index + d_pan, 0), len(PANS) - 1)
+        flight = self.backend.move_to(TILTS[ti], PANS[pi])
+        self.tilt_index, self.pan_index = ti, pi
+        self.tilt, self.pan = float(TILTS[ti]), float(PANS[pi])
+        self.last_action, self.steps = name, self.steps + 1
+        error = self.error(self.tilt, self.pan)
+        reward = self.reward_fn(error)
+        truncated = self.steps >= self.max_episode_steps
+        return self.backend.observation(), reward, False, truncated, self._info(**flight)
+
+
+def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.Generator) -> int:
+    if key not in options:
+        return int(rng.integers(len(index)))
+    value = options[key]
+    if value not in index:
+        raise ValueError(f"reset option {key!r} must be one of the grid values {sorted(index)}, got {value!r}")
+    return index[value]
