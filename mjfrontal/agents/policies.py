@@ -1,6 +1,7 @@
 """Agents for the discrete env: act(obs, info) -> action index."""
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Callable, Protocol
 
 import numpy as np
@@ -56,7 +57,7 @@ class QNetworkAgent:
 
     @torch.inference_mode()
     def q_values(self, obs: np.ndarray) -> np.ndarray:
-        batch = torch.from_numpy(np.ascontiguousarray(obs)).unsqueeze(0)
+        batch = torch.tensor(obs).unsqueeze(0)
         return self.net(self.preprocess(batch))[0].numpy()
 
     def act(self, obs: np.ndarray, info: dict) -> int:
@@ -65,7 +66,7 @@ class QNetworkAgent:
 
 def keras_agent(path: str) -> QNetworkAgent:
     """The authors' released agent: their weights behind their input preprocessing (BGR, minus the mean)."""
-    return QNetworkAgent(load_keras_weights(path), keras_preprocess, name=f"keras:{path}")
+    return QNetworkAgent(load_keras_weights(path), keras_preprocess, name=f"D-RL keras:{Path(path).name}")
 
 
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:

@@ -1,0 +1,88 @@
+"""The ``mjfrontal`` command."""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from . import __version__
+
+
+def _add_data_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--hpid", metavar="PATH", help="the HPID folder (Person01..Person15); default $MJFRONTAL_HPID")
+    p.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache; default $MJFRONTAL_CACHE or "
+                                                       "~/.cache/mjfrontal")
+    p.add_argument("--backend", choices=("lookup", "mujoco"), default="lookup",
+                   help="lookup: image replay (the paper's simulator); mujoco: flown and rendered drone")
+    p.add_argument("--reward", choices=("reference", "paper"), default="reference",
+                   help="bonus variant: the authors' code (default) or Eq. 8 as written")
+
+
+def _evaluate(args: argparse.Namespace) -> int:
+    from .agents import make_agent
+    from .data import load_faces
+    from .evaluation import as_dicts, evaluate, markdown_table
+
+    specs = (["stay"] if args.baselines else []) + [a for a in args.agent if not (args.baselines and a == "stay")]
+    agents = [make_agent(spec) for spec in specs]  # bad agent specs fail before the data loads
+    faces = load_faces(hpid=args.hpid, cache_dir=args.cache_dir)
+    results = []
+    for agent in agents:
+        results += evaluate(agent, splits=tuple(args.split), episodes=args.episodes, seed=args.seed,
+                            steps=args.steps, faces=faces, backend=args.backend, reward=args.reward,
+                            train_persons=args.train_persons)
+    print(markdown_table(results))
+    report = {"mjfrontal": __version__, "protocol": {"episodes": args.episodes, "steps": args.steps,
+                                                    "seed": args.seed, "backend": args.backend,
+                                                    "reward": args.reward, "data": faces.source},
+              "results": as_dicts(results)}
+    out = Path(args.json)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(out.name + ".tmp")
+    tmp.write_text(json.dumps(report, indent=2))
+    os.replace(tmp, out)
+    print(f"\nwrote {out}", file=sys.stderr)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="mjfrontal", description=__doc__.strip() + " Frontal-view drone "
+                                     "shooting: simulator, agents and the paper's benchmark.")
+    parser.add_argument("--version", action="version", version=f"mjfrontal {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    ev = sub.add_parser("evaluate", help="the paper's evaluation protocol (Table II) on the train and test split",
+                        description="Run agents through the paper's protocol: greedy episodes from starts drawn "
+                                    "by numpy.random.RandomState(seed) (series, tilt index, pan index), and print "
+                                    "a Table II-style markdown table (mean episode reward, mean |final tilt|, "
+                                    "mean |final pan|).")
+    ev.add_argument("--agent", action="append", default=[], metavar="SPEC",
+                    help="stay | oracle | keras:PATH (the authors' HDF5 weights); repeatable")
+    ev.add_argument("--no-baselines", dest="baselines", action="store_false",
+                    help="leave out the Stay rows printed for reference")
+    ev.add_argument("--split", nargs="+", choices=("train", "test", "all"), default=["train", "test"])
+    ev.add_argument("--train-persons", type=int, default=None, help="persons in the train split (default 10 of 15)")
+    ev.add_argument("--episodes", type=int, default=500)
+    ev.add_argument("--steps", type=int, default=20, help="actions per episode")
+    ev.add_argument("--seed", type=int, default=12345)
+    ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
+    _add_data_args(ev)
+    ev.set_defaults(func=_evaluate)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if getattr(args, "episodes", 1) < 1 or getattr(args, "steps", 1) < 1:
+        build_parser().error("--episodes and --steps must be >= 1")
+    try:
+        return args.func(args)
+    except (ValueError, KeyError, FileNotFoundError) as exc:
+        print(f"mjfrontal {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

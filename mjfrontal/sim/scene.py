@@ -1,0 +1,142 @@
+"""Assembles the MuJoCo scene: the MJCF template in assets/ plus what the parameters and the faces decide.
+
+The face billboard: MuJoCo's renderer holds at most 1000 textures (mjMAXTEXTURE), fewer than the 30 series x
+91 poses of HPID, so each series is one atlas texture (7 x 13 cells of 64 x 64, the grid's layout) with one
+material, and each grid cell is one quad mesh whose texture coordinates cover that cell. Showing pose (s, t, p)
+is then two integer writes: the billboard geom's material (series) and mesh (cell); no texture is touched
+inside a live render context.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from .orbit import PANS, TILTS, pose_to_position
+from .params import SimParams
+
+TEMPLATE = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
+FACE_PX = 64
+TEMPLATE_MASS = 1.2  # the template's inertia is for this mass; other masses scale it
+
+
+def check_faces(faces) -> np.ndarray:
+    """The faces array as expected, or a ValueError naming what was expected."""
+    expected = f"uint8 RGB array of shape (n_series, {len(TILTS)}, {len(PANS)}, {FACE_PX}, {FACE_PX}, 3)"
+    if not isinstance(faces, np.ndarray):
+        raise ValueError(f"faces must be a numpy {expected}, got {type(faces).__name__}")
+    if faces.dtype != np.uint8:
+        raise ValueError(f"faces must be a {expected}, got dtype {faces.dtype}")
+    if faces.ndim != 6 or faces.shape[1:] != (len(TILTS), len(PANS), FACE_PX, FACE_PX, 3) or faces.shape[0] < 1:
+        raise ValueError(f"faces must be a {expected}, got shape {faces.shape}")
+    if faces.shape[0] > 1000:
+        raise ValueError(f"faces holds {faces.shape[0]} series; MuJoCo's renderer takes at most 1000 textures")
+    return faces
+
+
+@dataclass(frozen=True)
+class Scene:
+    """The compiled model and the ids the flight and rendering code need."""
+
+    model: mujoco.MjModel
+    n_series: int
+    drone_body: int
+    head_body: int
+    billboard_geom: int
+    gimbal_cam: int
+    third_person_cam: int
+    rotor_actuators: tuple[int, ...]
+    cell_mesh0: int          # mesh id of grid cell (0, 0); cell (t, p) is cell_mesh0 + t * len(PANS) + p
+    series_material0: int    # material id of series 0; series s is series_material0 + s
+    billboard_rot: np.ndarray  # (3, 3) mesh frame -> billboard frame (MuJoCo re-aligns meshes to their axes)
+    billboard_off: np.ndarray  # (3,) mesh frame origin in the billboard frame
+
+
+def _atlas(series_faces: np.ndarray) -> np.ndarray:
+    """(7, 13, 64, 64, 3) -> one (7*64, 13*64, 3) image, tilt rows top to bottom, pan columns left to right."""
+    nt, np_, h, w, c = series_faces.shape
+    return np.ascontiguousarray(series_faces.transpose(0, 2, 1, 3, 4).reshape(nt * h, np_ * w, c))
+
+
+def _add_faces(spec: mujoco.MjSpec, faces: np.ndarray, half: float) -> None:
+    nt, np_ = len(TILTS), len(PANS)
+    for s in range(faces.shape[0]):
+        tex = spec.add_texture(name=f"face_atlas_{s}", type=mujoco.mjtTexture.mjTEXTURE_2D,
+                               width=np_ * FACE_PX, height=nt * FACE_PX, nchannel=3)
+        tex.colorspace = mujoco.mjtColorSpace.mjCOLORSPACE_LINEAR  # the pixel values are shown as they are
+        tex.data = _atlas(faces[s]).tobytes()
+        mat = spec.add_material(name=f"face_{s}", emission=1.0, specular=0.0, shininess=0.0, reflectance=0.0,
+                                rgba=[1.0, 1.0, 1.0, 1.0])
+        mat.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = tex.name
+    for t in range(nt):
+        for p in range(np_):
+            mesh = spec.add_mesh(name=f"face_cell_{t}_{p}")
+            # Quad in the billboard's x (image right) / y (image up) plane, facing +z (towards the camera).
+            mesh.uservert = [-half, -half, 0.0, half, -half, 0.0, half, half, 0.0, -half, half, 0.0]
+            # Texture v = 0 is the atlas' first row, the top of the image: v grows downwards.
+            u0, u1 = p / np_, (p + 1) / np_
+            v0, v1 = t / nt, (t + 1) / nt
+            mesh.usertexcoord = [u0, v1, u1, v1, u1, v0, u0, v0]
+            mesh.userface = [0, 1, 2, 0, 2, 3]
+            mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat: no volume
+    head = spec.body("head")
+    head.add_geom(name="billboard", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="face_cell_3_6",
+                  material="face_0", contype=0, conaffinity=0, group=1)
+
+
+def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Path = TEMPLATE) -> Scene:
+    """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters."""
+    params = params or SimParams()
+    faces = check_faces(faces)
+    spec = mujoco.MjSpec.from_file(str(template))
+    spec.option.timestep = params.timestep
+    spec.visual.global_.offwidth = params.obs_size
+    spec.visual.global_.offheight = params.obs_size
+
+    head = spec.body("head")
+    head.pos = list(params.head_pos)
+    yaw = math.radians(params.head_yaw)
+    head.quat = [math.cos(yaw / 2), 0.0, 0.0, math.sin(yaw / 2)]
+
+    drone = spec.body("drone")
+    drone.pos = pose_to_position(0.0, 0.0, params.radius, center=params.head_pos, head_yaw=params.head_yaw).tolist()
+    drone.mass = params.mass
+    drone.inertia = (np.asarray(drone.inertia) * (params.mass / TEMPLATE_MASS)).tolist()
+    hover = params.mass * 9.81 / 4.0
+    rotors = ("rotor_fl", "rotor_fr", "rotor_bl", "rotor_br")
+    for name in rotors:
+        spec.actuator(name).ctrlrange = [0.0, params.thrust_max_ratio * hover]
+    spec.camera("gimbal").fovy = params.fovy
+
+    _add_faces(spec, faces, 0.5 * params.face_size)
+    model = spec.compile()
+    dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "drone")]
+    model.dof_damping[dof:dof + 3] = params.linear_drag  # world-frame linear velocity
+    model.dof_damping[dof + 3:dof + 6] = params.angular_drag  # body-frame angular velocity
+
+    def oid(kind, name):
+        i = mujoco.mj_name2id(model, kind, name)
+        if i < 0:
+            raise RuntimeError(f"scene template {template} lacks {kind.name} {name!r}")
+        return i
+
+    obj = mujoco.mjtObj
+    bb = oid(obj.mjOBJ_GEOM, "billboard")
+    mesh0 = oid(obj.mjOBJ_MESH, "face_cell_0_0")
+    for t in range(len(TILTS)):
+        for p in range(len(PANS)):
+            assert oid(obj.mjOBJ_MESH, f"face_cell_{t}_{p}") == mesh0 + t * len(PANS) + p
+    mat0 = oid(obj.mjOBJ_MATERIAL, "face_0")
+    assert all(oid(obj.mjOBJ_MATERIAL, f"face_{s}") == mat0 + s for s in range(faces.shape[0]))
+    rot = np.zeros(9)
+    mujoco.mju_quat2Mat(rot, model.mesh_quat[mesh0])
+    return Scene(
+        model=model, n_series=faces.shape[0], drone_body=oid(obj.mjOBJ_BODY, "drone"),
+        head_body=oid(obj.mjOBJ_BODY, "head"), billboard_geom=bb, gimbal_cam=oid(obj.mjOBJ_CAMERA, "gimbal"),
+        third_person_cam=oid(obj.mjOBJ_CAMERA, "third_person"),
+        rotor_actuators=tuple(oid(obj.mjOBJ_ACTUATOR, n) for n in rotors), cell_mesh0=mesh0,
+        series_material0=mat0, billboard_rot=rot.reshape(3, 3),
+        billboard_off=model.mesh_pos[mesh0].copy())
