@@ -13,6 +13,8 @@ PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
 EXTREME_TILTS: tuple[int, ...] = (-90, 90)
 TILT_INDEX: dict[int, int] = {t: i for i, t in enumerate(TILTS)}
 PAN_INDEX: dict[int, int] = {p: i for i, p in enumerate(PANS)}
+TILT_RANGE = (float(TILTS[0]), float(TILTS[-1]))  # the continuous poses of the MDP's part of the sphere
+PAN_RANGE = (float(PANS[0]), float(PANS[-1]))
 
 # Every pose of a series in the order of the HPID file index II (00..92).
 POSES: tuple[tuple[int, int], ...] = (

@@ -9,13 +9,14 @@ from typing import Protocol
 
 import numpy as np
 
-from ..data.grid import PAN_INDEX, TILT_INDEX
+from ..data.grid import PAN_INDEX, PAN_RANGE, TILT_INDEX, TILT_RANGE
 from ..data import PANS, TILTS, FaceSet
 
 
 class Backend(Protocol):
     def reset(self, series: int, tilt: float, pan: float) -> None: ...
     def move_to(self, tilt: float, pan: float) -> dict: ...
+    def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict: ...
     def pose(self) -> tuple[float, float]: ...
     def observation(self) -> np.ndarray: ...
     def view(self) -> np.ndarray: ...
@@ -46,6 +47,11 @@ class LookupBackend:
         self._ti = nearest_index(TILTS, tilt) if ti is None else ti
         self._pi = nearest_index(PANS, pan) if pi is None else pi
         return {}
+
+    def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict:
+        tilt = min(max(self._tilt + tilt_rate * duration, TILT_RANGE[0]), TILT_RANGE[1])
+        pan = min(max(self._pan + pan_rate * duration, PAN_RANGE[0]), PAN_RANGE[1])
+        return self.move_to(tilt, pan)
 
     def pose(self) -> tuple[float, float]:
         return self._tilt, self._pan

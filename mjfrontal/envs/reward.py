@@ -23,11 +23,11 @@ def raw_reward(error: float, e_thres: float = E_THRES) -> float:
     return 1.0 - error / e_thres if error <= e_thres else 0.0
 
 
-def bonus(error: float, previous: float) -> float:
-    """Eq. 8: +0.1 when the error fell, -0.15 when it rose."""
-    if error < previous:
+def bonus(error: float, previous: float, deadband: float = 0.0) -> float:
+    """Eq. 8: +0.1 when the error fell, -0.15 when it rose (by more than ``deadband``)."""
+    if error < previous - deadband:
         return BONUS_BETTER
-    if error > previous:
+    if error > previous + deadband:
         return BONUS_WORSE
     return 0.0
 
@@ -35,10 +35,10 @@ def bonus(error: float, previous: float) -> float:
 class EpisodeReward:
     """The per-step reward of one episode (Eq. 9), keeping the error history its variant needs."""
 
-    def __init__(self, variant: str = "reference", e_thres: float = E_THRES):
+    def __init__(self, variant: str = "reference", e_thres: float = E_THRES, deadband: float = 0.0):
         if variant not in VARIANTS:
             raise ValueError(f"reward variant must be one of {VARIANTS}, got {variant!r}")
-        self.variant, self.e_thres = variant, e_thres
+        self.variant, self.e_thres, self.deadband = variant, e_thres, deadband
         self.previous: float | None = None
         self.steps = 0
 
@@ -51,6 +51,6 @@ class EpisodeReward:
         reward = raw_reward(error, self.e_thres)
         # reference: the authors' error list holds one entry per step; the bonus needs three of them
         if self.previous is not None and (self.variant == "paper" or self.steps >= 3):
-            reward += bonus(error, self.previous)
+            reward += bonus(error, self.previous, self.deadband)
         self.previous = error
         return reward
