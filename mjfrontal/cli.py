@@ -14,8 +14,9 @@ def _add_data_args(p: argparse.ArgumentParser) -> None:
     p.add_argument("--hpid", metavar="PATH", help="the HPID folder (Person01..Person15); default $MJFRONTAL_HPID")
     p.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache; default $MJFRONTAL_CACHE or "
                                                        "~/.cache/mjfrontal")
-    p.add_argument("--backend", choices=("lookup", "mujoco"), default="lookup",
-                   help="lookup: image replay (the paper's simulator); mujoco: flown and rendered drone")
+    p.add_argument("--backend", choices=("mujoco", "lookup"), default="mujoco",
+                   help="mujoco (default): the drone flown and its camera rendered; lookup: image replay "
+                        "(the paper's own simulator)")
     p.add_argument("--reward", choices=("reference", "paper"), default="reference",
                    help="bonus variant: the authors' code (default) or Eq. 8 as written")
 

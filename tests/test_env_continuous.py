@@ -7,7 +7,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 from mjfrontal.envs import FrontalShotContinuousEnv
 from mjfrontal.envs.reward import raw_reward
 
-BACKENDS = ["lookup"]
+BACKENDS = ["lookup", "mujoco"]
 
 
 @pytest.fixture(params=BACKENDS)
@@ -23,11 +23,13 @@ def test_checkers(env):
 
 
 def test_rates_move_the_pose_and_clip(env):
+    full = env.rate_max * env.decision_period  # degrees per decision at full rate, once up to speed
     _, info = env.reset(seed=0, options={"series": 1, "tilt": 0.0, "pan": 0.0})
-    _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))  # full tilt rate for one decision
-    assert info["tilt"] == pytest.approx(env.rate_max * env.decision_period, abs=0.5) and abs(info["pan"]) < 0.5
-    _, _, _, _, info2 = env.step(np.array([0.0, -7.0], np.float32))  # clipped to -1
-    assert info2["pan"] == pytest.approx(-env.rate_max * env.decision_period, abs=0.5)
+    tilts = [env.step(np.array([1.0, 0.0], np.float32))[4]["tilt"] for _ in range(3)]
+    assert 0 < tilts[0] and tilts[2] - tilts[1] == pytest.approx(full, abs=0.5)  # the flown drone ramps up first
+    _, _, _, _, info = env.step(np.array([0.0, 0.0], np.float32))
+    pans = [env.step(np.array([0.0, -7.0], np.float32))[4]["pan"] for _ in range(3)]  # clipped to -1
+    assert pans[2] - pans[1] == pytest.approx(-full, abs=0.5) and abs(pans[0] - info["pan"]) <= full + 0.5
     for _ in range(12):
         _, _, _, _, info = env.step(np.array([0.0, -1.0], np.float32))
     assert info["pan"] == pytest.approx(-90.0, abs=0.5)  # stops at the bound
@@ -53,7 +55,7 @@ def test_bad_actions_and_options(env):
 
 def test_same_seed_same_episode(faces):
     def run(seed):
-        env = FrontalShotContinuousEnv(faces=faces)
+        env = FrontalShotContinuousEnv(faces=faces, backend="lookup")
         env.action_space.seed(seed)
         obs, info = env.reset(seed=seed)
         out = [obs.tobytes()]

@@ -1,4 +1,4 @@
-"""The paper's MDP as a Gymnasium env (lookup backend)."""
+"""The paper's MDP as a Gymnasium env, on both backends."""
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -9,15 +9,25 @@ import mjfrontal  # noqa: F401  (registers the ids)
 from mjfrontal.envs import FrontalShotEnv
 
 
-@pytest.fixture
-def env(faces):
-    env = FrontalShotEnv(faces=faces, render_mode="rgb_array")
+@pytest.fixture(params=["lookup", "mujoco"])
+def env(request, faces):
+    env = FrontalShotEnv(faces=faces, backend=request.param, render_mode="rgb_array")
     yield env
     env.close()
 
 
-def test_env_checkers_pass(hpid_path, cache_dir):
-    env = gym.make("mjfrontal/FrontalShot-v0", hpid=str(hpid_path), cache_dir=str(cache_dir), render_mode="rgb_array")
+def assert_face(env, obs, expected):
+    """The lookup backend replays the crop exactly; the flown one renders it (mean abs difference < 0.5)."""
+    if env.backend_name == "lookup":
+        np.testing.assert_array_equal(obs, expected)
+    else:
+        assert np.abs(obs.astype(int) - expected).mean() < 0.5
+
+
+@pytest.mark.parametrize("backend", ["lookup", "mujoco"])
+def test_env_checkers_pass(hpid_path, cache_dir, backend):
+    env = gym.make("mjfrontal/FrontalShot-v0", hpid=str(hpid_path), cache_dir=str(cache_dir), backend=backend,
+                   render_mode="rgb_array")
     check_env(env.unwrapped, skip_render_check=False)
     sb3_check_env(env.unwrapped, warn=True)
 
@@ -27,19 +37,20 @@ def test_registered_id(hpid_path, cache_dir):
     obs, info = env.reset(seed=3)
     assert obs.shape == (64, 64, 3) and obs.dtype == np.uint8
     assert set(info) >= {"tilt", "pan", "error", "series", "subject"}
+    assert env.unwrapped.backend_name == "mujoco"  # the default
     env.close()
 
 
 def test_actions_move_the_authors_way(env, faces):
     obs, info = env.reset(options={"series": 4, "tilt": 0, "pan": 0})
     assert (info["tilt"], info["pan"], info["subject"]) == (0, 0, 3)
-    np.testing.assert_array_equal(obs, faces.crop(4, 0, 0))
+    assert_face(env, obs, faces.crop(4, 0, 0))
     expected = [(1, (-15, 0)), (1, (-30, 0)), (2, (-15, 0)), (2, (0, 0)), (2, (15, 0)), (3, (15, -15)), (4, (15, 0)),
                 (4, (15, 15)), (0, (15, 15))]
     for action, pose in expected:
         obs, _, terminated, truncated, info = env.step(action)
         assert (info["tilt"], info["pan"]) == pose and not terminated
-        np.testing.assert_array_equal(obs, faces.crop(4, *pose))
+        assert_face(env, obs, faces.crop(4, *pose))
 
 
 def test_grid_ends_hold(env):
@@ -51,7 +62,7 @@ def test_grid_ends_hold(env):
 
 
 def test_truncation_not_termination(faces):
-    env = FrontalShotEnv(faces=faces, max_episode_steps=20)
+    env = FrontalShotEnv(faces=faces, backend="lookup", max_episode_steps=20)
     env.reset(seed=0)
     flags = [env.step(0)[2:4] for _ in range(20)]
     assert flags[-1] == (False, True) and all(f == (False, False) for f in flags[:-1])
@@ -59,7 +70,7 @@ def test_truncation_not_termination(faces):
 
 def test_same_seed_same_episode(faces):
     def episode(seed):
-        env = FrontalShotEnv(faces=faces)
+        env = FrontalShotEnv(faces=faces, backend="lookup")
         env.action_space.seed(seed)
         obs, info = env.reset(seed=seed)
         out = [(obs.tobytes(), info["series"], info["tilt"], info["pan"])]
@@ -72,7 +83,7 @@ def test_same_seed_same_episode(faces):
 
 
 def test_default_starts_stay_in_split(faces):
-    env = FrontalShotEnv(faces=faces, split="test")
+    env = FrontalShotEnv(faces=faces, backend="lookup", split="test")
     env.reset(seed=1)
     assert {env.reset()[1]["series"] for _ in range(200)} == set(range(20, 30))
 
@@ -93,7 +104,8 @@ def test_bad_options_and_arguments(env, faces):
         FrontalShotEnv(faces=faces, backend="unreal")
 
 
-def test_render_shows_the_view(env, faces):
+def test_render_shows_the_view(faces):
+    env = FrontalShotEnv(faces=faces, backend="lookup", render_mode="rgb_array")
     env.reset(options={"series": 2, "tilt": 30, "pan": -45})
     env.step(3)
     frame = env.render()
@@ -104,7 +116,7 @@ def test_render_shows_the_view(env, faces):
 
 
 def test_target_option(faces):
-    env = FrontalShotEnv(faces=faces, target=(30, -45))
+    env = FrontalShotEnv(faces=faces, backend="lookup", target=(30, -45))
     _, info = env.reset(options={"series": 0, "tilt": 30, "pan": -30})
     _, reward, _, _, info = env.step(3)
     assert info["error"] == 0.0 and reward == 1.0

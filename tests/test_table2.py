@@ -15,21 +15,35 @@ PAPER = {("drl", "train"): (15.63, 1.26, 4.38), ("drl", "test"): (7.40, 12.12, 1
          ("stay", "train"): (None, 29.94, 48.24), ("stay", "test"): (None, 29.37, 48.93)}
 
 
-def _check(result, expected):
+def _check_exact(result, expected):
     reward, tilt, pan = expected
     if reward is not None:
         assert round(result.mean_reward, 2) == reward, result
     assert (round(result.mean_abs_tilt, 2), round(result.mean_abs_pan, 2)) == (tilt, pan), result
 
 
-def test_authors_agent_reproduces_table_ii(faces, reference_model):
+def _check_close(result, expected):
+    reward, tilt, pan = expected
+    if reward is not None:
+        assert abs(result.mean_reward - reward) <= 0.05, result
+    assert abs(result.mean_abs_tilt - tilt) <= 0.2 and abs(result.mean_abs_pan - pan) <= 0.2, result
+
+
+def test_authors_agent_reproduces_table_ii_lookup(faces, reference_model):
     for key, agent in (("drl", keras_agent(str(reference_model))), ("stay", StayAgent())):
-        for result in evaluate(agent, faces=faces, progress=False):
-            _check(result, PAPER[(key, result.split)])
+        for result in evaluate(agent, faces=faces, backend="lookup", progress=False):
+            _check_exact(result, PAPER[(key, result.split)])
+
+
+def test_authors_agent_reproduces_table_ii_flown(faces, reference_model):
+    """The same agent on the MuJoCo-flown, rendered drone: within 0.05 reward and 0.2 degrees."""
+    for key, agent in (("drl", keras_agent(str(reference_model))), ("stay", StayAgent())):
+        for result in evaluate(agent, faces=faces, backend="mujoco", progress=False):
+            _check_close(result, PAPER[(key, result.split)])
 
 
 def test_oracle_is_the_limit(faces):
-    for result in evaluate(OracleAgent(), faces=faces, progress=False):
+    for result in evaluate(OracleAgent(), faces=faces, backend="lookup", progress=False):
         assert result.mean_abs_tilt == 0.0 and result.mean_abs_pan == 0.0
 
 
@@ -53,7 +67,8 @@ def test_other_seeds_match_an_independent_reimplementation(faces, reference_mode
             return net(torch.tensor(x, dtype=torch.float32).permute(2, 0, 1)[None])[0].numpy()
 
     agent = keras_agent(str(reference_model))
-    for result, (lo, hi) in zip(evaluate(agent, faces=faces, seed=seed, episodes=200, progress=False),
+    for result, (lo, hi) in zip(evaluate(agent, faces=faces, backend="lookup", seed=seed, episodes=200,
+                                         progress=False),
                                 ((0, 20), (20, 30))):
         expected = replay_evaluate(q_bgr, faces, lo, hi, seed, episodes=200)
         np.testing.assert_allclose((result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan), expected,

@@ -23,7 +23,8 @@ class FrontalShotBase(gym.Env):
         split: which series an episode may start in: "train" (persons 1-10 of HPID), "test" or "all".
         series: an explicit tuple of series indices (overrides ``split``).
         train_persons: persons in the train split (default: two thirds, i.e. 10 of HPID's 15).
-        backend: "lookup" (image replay) or "mujoco" (flown and rendered).
+        backend: "mujoco" (default: a quadrotor flown in MuJoCo, its gimbal camera rendered) or "lookup" (the
+            paper's image replay: the face crop of the pose, no flight).
         reward: "reference" (the authors' code, default) or "paper" (Eq. 8 as written).
         target: the desired (tilt, pan) of the shot; (0, 0) is frontal.
         max_episode_steps: episodes are truncated after this many actions (50 in training, 20 in evaluation).
@@ -33,7 +34,7 @@ class FrontalShotBase(gym.Env):
 
     def __init__(self, faces: FaceSet | None = None, hpid: str | os.PathLike | None = None, split: str = "train",
                  series: tuple[int, ...] | None = None, train_persons: int | None = None,
-                 backend: str = "lookup", reward: str = "reference", target: tuple[float, float] = (0.0, 0.0),
+                 backend: str = "mujoco", reward: str = "reference", target: tuple[float, float] = (0.0, 0.0),
                  max_episode_steps: int = 50, render_mode: str | None = None, cache_dir: str | None = None):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
@@ -78,9 +79,12 @@ class FrontalShotBase(gym.Env):
         self.reward_fn.reset(self.error(self.tilt, self.pan))
         return self.backend.observation(), self._info()
 
-    def _info(self, **extra) -> dict:
-        return {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
-                "series": self.series, "subject": person_of(self.series), **extra}
+    def _info(self, flight: dict | None = None) -> dict:
+        info = {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
+                "series": self.series, "subject": person_of(self.series)}
+        if flight:
+            info["flight"] = flight
+        return info
 
     def render(self) -> np.ndarray | None:
         if self.render_mode != "rgb_array":

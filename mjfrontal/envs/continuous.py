@@ -57,7 +57,7 @@ class FrontalShotContinuousEnv(FrontalShotBase):
         self.steps += 1
         reward = self.reward_fn(self.error(self.tilt, self.pan))
         truncated = self.steps >= self.max_episode_steps
-        return self.backend.observation(), reward, False, truncated, self._info(**flight)
+        return self.backend.observation(), reward, False, truncated, self._info(flight)
 
 
 def _option(options: dict, key: str, bounds: tuple[float, float], rng: np.random.Generator) -> float:

@@ -53,7 +53,7 @@ class FrontalShotEnv(FrontalShotBase):
         error = self.error(self.tilt, self.pan)
         reward = self.reward_fn(error)
         truncated = self.steps >= self.max_episode_steps
-        return self.backend.observation(), reward, False, truncated, self._info(**flight)
+        return self.backend.observation(), reward, False, truncated, self._info(flight)
 
 
 def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.Generator) -> int:

@@ -31,18 +31,22 @@ class SimParams:
         head_yaw: yaw of the head frame about world z (deg); the face looks along the head frame's +x.
         face_size: side of the square face billboard (m); with ``radius`` it fixes the camera's field of view.
     Physics and control:
-        timestep: physics step (s).
+        timestep: physics step (s). 10 ms, one step per control tick, keeps the drone within 1 cm of the
+            sphere (about 3 mm on single grid moves, 8 mm on long random walks) and the flown env above 1,000
+            steps/s; 5 ms (2 steps per tick) gives about 2.4 mm on single moves and is ~25% slower.
         control_hz: controller rate; ``timestep`` must divide its period (substeps per control tick).
         mass: drone mass (kg); the template's inertia is scaled with it.
         thrust_max_ratio: per-rotor thrust limit as a multiple of the per-rotor hover thrust.
         linear_drag / angular_drag: damping of the drone's free joint (N s/m and N m s/rad), a simple drag model.
-    Moves (``move_to``): a quintic (minimum-jerk) profile along the sphere whose duration is the shortest that
-        respects ``move_max_acc`` and ``move_max_speed`` (path acceleration and speed, m/s^2 and m/s) but at least
-        ``move_min_time`` (s); the move ends when the drone is within ``settle_pos_tol`` (m) of the target and
-        slower than ``settle_vel_tol`` (m/s), or when ``move_time_cap`` (s, the decision cap) has passed.
+    Moves (``move_to``): a degree-7 rest-to-rest profile along the sphere whose duration is the shortest that
+        respects ``move_max_acc`` (path acceleration, m/s^2), ``move_max_fall_acc`` (its vertical part: falling
+        at nearly g leaves no thrust to steer with), ``move_max_snap`` (m/s^4, which sets the angular
+        acceleration the rotors must give) and ``move_max_speed`` (m/s), but at least ``move_min_time`` (s).
+        The move ends when the drone is within ``settle_pos_tol`` (m) of the target and slower than
+        ``settle_vel_tol`` (m/s), or when ``move_time_cap`` (s, the decision cap) has passed.
     Rates (``fly_rates``): commanded tilt/pan rates are clipped to +-``rate_max`` (deg/s) and reached with an
-        angular acceleration of at most ``rate_acc`` (deg/s^2); the reference brakes in time to stop at the
-        tilt/pan bounds.
+        angular acceleration of at most ``rate_acc`` (deg/s^2) changing at most ``rate_jerk`` (deg/s^3); the
+        reference brakes in time to stop at the tilt/pan bounds.
     Rendering:
         obs_size: side of the square observation (px).
         view_size: side of each of the two panels of ``view()`` (px).
@@ -55,7 +59,7 @@ class SimParams:
     head_yaw: float = 0.0
     face_size: float = 0.25
 
-    timestep: float = 0.0025
+    timestep: float = 0.01
     control_hz: float = 100.0
     mass: float = 1.2
     thrust_max_ratio: float = 2.5
@@ -64,22 +68,25 @@ class SimParams:
     gains: ControllerGains = field(default_factory=ControllerGains)
 
     move_max_acc: float = 8.0
+    move_max_fall_acc: float = 5.0
+    move_max_snap: float = 2000.0
     move_max_speed: float = 2.5
     move_min_time: float = 0.2
     move_time_cap: float = 3.0
     settle_pos_tol: float = 0.01
     settle_vel_tol: float = 0.02
 
-    rate_max: float = 90.0
-    rate_acc: float = 360.0
+    rate_max: float = 60.0
+    rate_acc: float = 120.0
+    rate_jerk: float = 600.0
 
     obs_size: int = 64
     view_size: int = 256
     auto_zoom: bool = True
 
     def __post_init__(self):
-        positive = ("radius", "face_size", "timestep", "control_hz", "mass", "move_max_acc", "move_max_speed",
-                    "move_time_cap", "settle_pos_tol", "settle_vel_tol", "rate_max", "rate_acc")
+        positive = ("radius", "face_size", "timestep", "control_hz", "mass", "move_max_acc", "move_max_fall_acc", "move_max_snap", "move_max_speed",
+                    "move_time_cap", "settle_pos_tol", "settle_vel_tol", "rate_max", "rate_acc", "rate_jerk")
         for name in positive:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):

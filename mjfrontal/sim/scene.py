@@ -84,7 +84,7 @@ def _add_faces(spec: mujoco.MjSpec, faces: np.ndarray, half: float) -> None:
             mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # flat: no volume
     head = spec.body("head")
     head.add_geom(name="billboard", type=mujoco.mjtGeom.mjGEOM_MESH, meshname="face_cell_3_6",
-                  material="face_0", contype=0, conaffinity=0, group=1)
+                  material="face_0", contype=0, conaffinity=0, group=1, mass=0.0)
 
 
 def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Path = TEMPLATE) -> Scene:
@@ -105,7 +105,7 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Pa
     drone.pos = pose_to_position(0.0, 0.0, params.radius, center=params.head_pos, head_yaw=params.head_yaw).tolist()
     drone.mass = params.mass
     drone.inertia = (np.asarray(drone.inertia) * (params.mass / TEMPLATE_MASS)).tolist()
-    hover = params.mass * 9.81 / 4.0
+    hover = params.mass * -float(spec.option.gravity[2]) / 4.0
     rotors = ("rotor_fl", "rotor_fr", "rotor_bl", "rotor_br")
     for name in rotors:
         spec.actuator(name).ctrlrange = [0.0, params.thrust_max_ratio * hover]
@@ -126,11 +126,14 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Pa
     obj = mujoco.mjtObj
     bb = oid(obj.mjOBJ_GEOM, "billboard")
     mesh0 = oid(obj.mjOBJ_MESH, "face_cell_0_0")
-    for t in range(len(TILTS)):
-        for p in range(len(PANS)):
-            assert oid(obj.mjOBJ_MESH, f"face_cell_{t}_{p}") == mesh0 + t * len(PANS) + p
     mat0 = oid(obj.mjOBJ_MATERIAL, "face_0")
-    assert all(oid(obj.mjOBJ_MATERIAL, f"face_{s}") == mat0 + s for s in range(faces.shape[0]))
+    cells = [oid(obj.mjOBJ_MESH, f"face_cell_{t}_{p}") for t in range(len(TILTS)) for p in range(len(PANS))]
+    series = [oid(obj.mjOBJ_MATERIAL, f"face_{s}") for s in range(faces.shape[0])]
+    if cells != list(range(mesh0, mesh0 + len(cells))) or series != list(range(mat0, mat0 + len(series))):
+        raise RuntimeError("the face meshes / materials did not compile to consecutive ids")
+    # MuJoCo moves each mesh to its own principal frame; the quads are alike, so they all moved alike.
+    if np.ptp(model.mesh_quat[cells], axis=0).max() > 1e-12 or np.ptp(model.mesh_pos[cells], axis=0).max() > 1e-12:
+        raise RuntimeError("the face quads compiled to different mesh frames")
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, model.mesh_quat[mesh0])
     return Scene(

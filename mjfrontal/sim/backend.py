@@ -1,0 +1,69 @@
+"""MujocoBackend: the envs' observation backend, flown and rendered with MuJoCo (degrees everywhere)."""
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from .flight import Flight
+from .params import SimParams
+from .renderer import FaceRenderer
+from .scene import build_scene
+
+
+class MujocoBackend:
+    """A quadrotor orbiting the head at ``params.radius``, its gimbal camera showing the face billboard.
+
+    Args:
+        faces: uint8 RGB array (n_series, 7, 13, 64, 64, 3): series, tilt index, pan index (TILTS, PANS).
+        params: SimParams (defaults: the documented nominal setup).
+    """
+
+    def __init__(self, faces: np.ndarray, params: SimParams | None = None):
+        self.params = params or SimParams()
+        if not isinstance(self.params, SimParams):
+            raise ValueError(f"params must be a SimParams, got {type(self.params).__name__}")
+        self.scene = build_scene(faces, self.params)
+        self.data = mujoco.MjData(self.scene.model)
+        self.flight = Flight(self.scene, self.data, self.params)
+        self.renderer = FaceRenderer(self.scene, self.params)
+        self.reset(0, 0.0, 0.0)
+
+    @property
+    def n_series(self) -> int:
+        return self.scene.n_series
+
+    def reset(self, series: int, tilt: float, pan: float) -> None:
+        """Place the drone hovering at rest at (tilt, pan) on the sphere (no flight) and show ``series``."""
+        if not (isinstance(series, (int, np.integer)) and 0 <= series < self.scene.n_series):
+            raise ValueError(f"series must be an int in [0, {self.scene.n_series}), got {series!r}")
+        self.flight.place(tilt, pan)
+        self.renderer.series = int(series)
+
+    def move_to(self, tilt: float, pan: float) -> dict:
+        """Fly along the sphere to (tilt, pan); returns the flight metrics (see mjfrontal.sim.flight)."""
+        return self.flight.move_to(tilt, pan)
+
+    def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict:
+        """Fly tilt/pan rates (deg/s) for ``duration`` s, kept within the tilt/pan bounds; flight metrics."""
+        return self.flight.fly_rates(tilt_rate, pan_rate, duration)
+
+    def pose(self) -> tuple[float, float]:
+        """The drone's actual relative (tilt, pan) now (degrees)."""
+        return self.flight.pose()
+
+    def observation(self) -> np.ndarray:
+        """(64, 64, 3) uint8 RGB frame of the gimbal camera."""
+        return self.renderer.observation(self.data)
+
+    def view(self) -> np.ndarray:
+        """Larger RGB uint8 view: the drone camera beside a third-person camera."""
+        return self.renderer.view(self.data)
+
+    def close(self) -> None:
+        self.renderer.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()

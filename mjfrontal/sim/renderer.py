@@ -1,0 +1,167 @@
+"""Offscreen rendering of the drone's gimbal camera (the observation) and of a larger two-panel view.
+
+The observation pass is tuned to be pixel-faithful and cheap: only the billboard's geom group is drawn, with
+no lights (the face material is fully emissive, so a texel reaches the frame unchanged), no MSAA and no
+shadows, into an offscreen buffer of exactly the frame size (set by scene.py). The billboard is framed each
+frame: its mesh (which grid cell) and material (which series) are picked from the drone's actual pose in the
+head frame, it is turned to face the camera, and with ``auto_zoom`` the field of view follows the distance
+so that the billboard exactly fills the frame.
+
+Which OpenGL backend is used is MuJoCo's choice from $MUJOCO_GL (egl, osmesa, glfw), read when mujoco is
+first imported; mjfrontal.sim defaults it to egl.
+"""
+from __future__ import annotations
+
+import atexit
+import math
+import os
+import weakref
+
+import mujoco
+import numpy as np
+
+from .orbit import PANS, nearest_grid_index
+from .params import SimParams
+from .scene import Scene
+
+_OBS_GROUP = 1  # the billboard's geom group (see assets/scene.xml)
+_OFF_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX,
+              mujoco.mjtRndFlag.mjRND_FOG, mujoco.mjtRndFlag.mjRND_HAZE)
+
+
+# Renderers still open at exit are closed while the interpreter is intact: left to garbage collection at
+# shutdown, MuJoCo's OSMesa context fails to free itself and prints noise to stdout.
+_OPEN: "weakref.WeakSet[FaceRenderer]" = weakref.WeakSet()
+
+
+@atexit.register
+def _close_all() -> None:
+    for r in list(_OPEN):
+        r.close()
+
+
+def _renderer(model: mujoco.MjModel, size: int) -> mujoco.Renderer:
+    try:
+        renderer = mujoco.Renderer(model, size, size)
+    except Exception as err:  # MuJoCo raises a bare FatalError without a usable GL context
+        raise RuntimeError(
+            f"could not create an offscreen OpenGL context (MUJOCO_GL={os.environ.get('MUJOCO_GL')!r}): {err}. "
+            "Headless machines need MUJOCO_GL=egl (or osmesa, with libosmesa6) set before mujoco is first "
+            "imported; importing mjfrontal.sim first sets egl by default.") from err
+    for flag in _OFF_FLAGS:  # scene flags persist across update_scene calls
+        renderer.scene.flags[flag] = 0
+    return renderer
+
+
+def _options(groups) -> mujoco.MjvOption:
+    opt = mujoco.MjvOption()
+    opt.geomgroup[:] = [1 if g in groups else 0 for g in range(len(opt.geomgroup))]
+    opt.sitegroup[:] = 0
+    return opt
+
+
+def _fixed_camera(cam_id: int) -> mujoco.MjvCamera:
+    cam = mujoco.MjvCamera()
+    cam.type = mujoco.mjtCamera.mjCAMERA_FIXED
+    cam.fixedcamid = cam_id
+    return cam
+
+
+class FaceRenderer:
+    """Renders a scene's gimbal camera as the observation, and on demand a drone + third-person view."""
+
+    def __init__(self, scene: Scene, params: SimParams):
+        self.scene, self.params = scene, params
+        m = scene.model
+        size = params.obs_size
+        if m.vis.global_.offwidth != size or m.vis.global_.offheight != size:
+            raise ValueError("the scene's offscreen buffer must be the observation size (build it with the same "
+                             "SimParams)")
+        self._obs = _renderer(m, size)
+        self._view = None  # made on the first view(): it needs its own, larger, buffer
+        self._obs_opt = _options({_OBS_GROUP})
+        self._view_opt = _options({0, 1, 2})
+        self._gimbal = _fixed_camera(scene.gimbal_cam)
+        self._third = _fixed_camera(scene.third_person_cam)
+        self._half = 0.5 * params.face_size
+        self._mesh_rot = tuple(scene.billboard_rot.ravel().tolist())
+        self._mesh_off = tuple(scene.billboard_off.tolist())
+        self.series = 0
+        self.cell = (0, 0)
+        _OPEN.add(self)
+
+    def frame_billboard(self, data: mujoco.MjData) -> None:
+        """Point the billboard at the drone camera and show the face of the nearest grid pose.
+
+        Needs the data's kinematics and cameras up to date (mj_kinematics + mj_camlight). It writes the
+        billboard's world pose into ``data`` (derived quantities that the next mj_step recomputes anyway)."""
+        sc, m = self.scene, self.scene.model
+        cam, head, bb = sc.gimbal_cam, sc.head_body, sc.billboard_geom
+        cx, cy, cz = data.cam_xpos[cam].tolist()
+        hx, hy, hz = data.xpos[head].tolist()
+        h = data.xmat[head].tolist()
+        dx, dy, dz = cx - hx, cy - hy, cz - hz  # drone camera seen from the head centre
+        x = h[0] * dx + h[3] * dy + h[6] * dz  # head frame: R^T d
+        y = h[1] * dx + h[4] * dy + h[7] * dz
+        z = h[2] * dx + h[5] * dy + h[8] * dz
+        horiz = math.sqrt(x * x + y * y)
+        dist = math.sqrt(horiz * horiz + z * z)
+        tilt, pan = -math.degrees(math.atan2(z, horiz)), math.degrees(math.atan2(y, x))
+        ti, pi = nearest_grid_index(tilt, pan)
+        self.cell = (ti, pi)
+        m.geom_dataid[bb] = sc.cell_mesh0 + ti * len(PANS) + pi
+        m.geom_matid[bb] = sc.series_material0 + self.series
+        if self.params.auto_zoom:
+            m.cam_fovy[cam] = math.degrees(2.0 * math.atan(self._half / dist))
+        # Billboard frame = camera frame (x right, y up, z towards the camera), times the mesh's own frame.
+        c00, c01, c02, c10, c11, c12, c20, c21, c22 = data.cam_xmat[cam].tolist()
+        b00, b01, b02, b10, b11, b12, b20, b21, b22 = self._mesh_rot
+        data.geom_xmat[bb] = (
+            c00 * b00 + c01 * b10 + c02 * b20, c00 * b01 + c01 * b11 + c02 * b21, c00 * b02 + c01 * b12 + c02 * b22,
+            c10 * b00 + c11 * b10 + c12 * b20, c10 * b01 + c11 * b11 + c12 * b21, c10 * b02 + c11 * b12 + c12 * b22,
+            c20 * b00 + c21 * b10 + c22 * b20, c20 * b01 + c21 * b11 + c22 * b21, c20 * b02 + c21 * b12 + c22 * b22)
+        ox, oy, oz = self._mesh_off
+        data.geom_xpos[bb] = (hx + c00 * ox + c01 * oy + c02 * oz, hy + c10 * ox + c11 * oy + c12 * oz,
+                              hz + c20 * ox + c21 * oy + c22 * oz)
+
+    def observation(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
+        """The gimbal camera's (obs_size, obs_size, 3) uint8 RGB frame."""
+        if self._obs is None:
+            raise RuntimeError("the renderer is closed")
+        self.frame_billboard(data)
+        return self._render_face(self._obs, data, out)
+
+    def _render_face(self, renderer: mujoco.Renderer, data, out=None) -> np.ndarray:
+        renderer.update_scene(data, self._gimbal, self._obs_opt)
+        renderer.scene.nlight = 0  # update_scene adds the model's lights back each time
+        return renderer.render(out=out)
+
+    def view(self, data: mujoco.MjData) -> np.ndarray:
+        """(view_size, 2 view_size, 3) uint8: the drone camera (as the observation, larger) beside a lit
+        third-person view of the scene."""
+        if self._obs is None:
+            raise RuntimeError("the renderer is closed")
+        if self._view is None:
+            self._view = self._make_view_renderer()
+        self.frame_billboard(data)
+        drone = self._render_face(self._view, data)
+        self._view.update_scene(data, self._third, self._view_opt)
+        third = self._view.render()
+        return np.concatenate([drone, third], axis=1)
+
+    def _make_view_renderer(self) -> mujoco.Renderer:
+        m, size = self.scene.model, self.params.view_size
+        vis = m.vis.global_
+        saved = vis.offwidth, vis.offheight
+        vis.offwidth = vis.offheight = size  # read when the renderer's context is made; restored at once
+        try:
+            return _renderer(m, size)
+        finally:
+            vis.offwidth, vis.offheight = saved
+
+    def close(self) -> None:
+        for r in (self._obs, self._view):
+            if r is not None:
+                r.close()
+        self._obs = self._view = None
+        _OPEN.discard(self)
