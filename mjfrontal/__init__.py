@@ -3,6 +3,11 @@
 Re-implements Passalis & Tefas, "Deep Reinforcement Learning for Frontal View Person Shooting using Drones",
 EAIS 2018, on a MuJoCo-flown quadrotor. Importing the package registers the ``mjfrontal/`` Gymnasium ids.
 """
-from . import envs  # noqa: F401  (registers the env ids)
+import os
+
+# MuJoCo picks its OpenGL platform when it is first imported: default to headless EGL before anything does.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+from . import envs  # noqa: E402,F401  (registers the env ids)
 
 __version__ = "0.1.0"

@@ -93,7 +93,8 @@ class FrontalShotBase(gym.Env):
         scale = frame.shape[0] / 256
         for row, text in enumerate((f"Tilt/Pan: {self.tilt:+.0f}/{self.pan:+.0f}", f"Action: {self.last_action}")):
             org = (int(10 * scale), int((25 + 25 * row) * scale))
-            cv2.putText(frame, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 2, cv2.LINE_AA)
+            shadow = (org[0] + 1, org[1] + 1)  # same thickness: OpenCV's glyph advance grows with it
+            cv2.putText(frame, text, shadow, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (0, 0, 0), 1, cv2.LINE_AA)
             cv2.putText(frame, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6 * scale, (255, 255, 0), 1, cv2.LINE_AA)
         return frame
 
