@@ -116,3 +116,19 @@ def test_gl_backends_render_the_same_face(hpid_path, cache_dir, faces, gl):
     result = json.loads(next(line for line in out.stdout.splitlines() if line.startswith("RESULT "))[7:])
     assert result["gl"] == gl
     assert np.abs(np.asarray(result["obs"]) - faces.crop(7, -15, 45)).mean() < 0.5
+
+
+def test_rendered_observation_is_the_crop_at_every_real_pose(faces):
+    """Faithfulness over every (series, grid pose) of the real HPID: the drone settled there sees the crop."""
+    from mjfrontal.data import PANS, TILTS
+    from mjfrontal.sim import MujocoBackend
+
+    with MujocoBackend(faces.grid) as backend:
+        worst = 0.0
+        for series in range(faces.n_series):
+            for ti, tilt in enumerate(TILTS):
+                for pi, pan in enumerate(PANS):
+                    backend.reset(series, tilt, pan)
+                    mad = np.abs(backend.observation().astype(np.int16) - faces.grid[series, ti, pi]).mean()
+                    worst = max(worst, mad)
+    assert worst < 0.5, worst
