@@ -70,6 +70,16 @@ class FrontalShotBase(gym.Env):
     def error(self, tilt: float, pan: float) -> float:
         return frontal_error(tilt, pan, self.target)
 
+    def _start_options(self, options: dict | None) -> tuple[dict, int]:
+        """The checked reset options and the episode's series (drawn from the pool unless given)."""
+        options = dict(options or {})
+        unknown = set(options) - {"series", "tilt", "pan"}
+        if unknown:
+            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected 'series', 'tilt', 'pan'")
+        if "series" in options:
+            return options, int(options["series"])
+        return options, self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
+
     def _start(self, series: int, tilt: float, pan: float) -> tuple[np.ndarray, dict]:
         if not 0 <= series < self.faces.n_series:
             raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")

@@ -34,14 +34,7 @@ class FrontalShotContinuousEnv(FrontalShotBase):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"series", "tilt", "pan"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected 'series', 'tilt', 'pan'")
-        if "series" in options:
-            series = options["series"]
-        else:
-            series = self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
+        options, series = self._start_options(options)
         tilt = _option(options, "tilt", TILT_RANGE, self.np_random)
         pan = _option(options, "pan", PAN_RANGE, self.np_random)
         return self._start(int(series), tilt, pan)

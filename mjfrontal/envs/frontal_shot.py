@@ -27,14 +27,7 @@ class FrontalShotEnv(FrontalShotBase):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        options = dict(options or {})
-        unknown = set(options) - {"series", "tilt", "pan"}
-        if unknown:
-            raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected 'series', 'tilt', 'pan'")
-        if "series" in options:
-            series = options["series"]
-        else:
-            series = self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
+        options, series = self._start_options(options)
         self.tilt_index = _grid_index(options, "tilt", TILT_INDEX, self.np_random)
         self.pan_index = _grid_index(options, "pan", PAN_INDEX, self.np_random)
         obs, info = self._start(int(series), TILTS[self.tilt_index], PANS[self.pan_index])
