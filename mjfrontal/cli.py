@@ -11,6 +11,10 @@ from . import __version__
 
 
 def _add_data_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--dataset", choices=("hpid", "synthetic"), default=None,
+                   help="hpid: the real database (--hpid or $MJFRONTAL_HPID); synthetic: the built-in procedural "
+                        "heads (live 3D heads with --backend mujoco). Default: hpid when a path is set, else "
+                        "synthetic")
     p.add_argument("--hpid", metavar="PATH", help="the HPID folder (Person01..Person15); default $MJFRONTAL_HPID")
     p.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache; default $MJFRONTAL_CACHE or "
                                                        "~/.cache/mjfrontal")
@@ -28,7 +32,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     specs = (["stay"] if args.baselines else []) + [a for a in args.agent if not (args.baselines and a == "stay")]
     agents = [make_agent(spec) for spec in specs]  # bad agent specs fail before the data loads
-    faces = load_faces(hpid=args.hpid, cache_dir=args.cache_dir)
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
     results = []
     for agent in agents:
         results += evaluate(agent, splits=tuple(args.split), episodes=args.episodes, seed=args.seed,
@@ -45,6 +49,14 @@ def _evaluate(args: argparse.Namespace) -> int:
     tmp.write_text(json.dumps(report, indent=2))
     os.replace(tmp, out)
     print(f"\nwrote {out}", file=sys.stderr)
+    return 0
+
+
+def _synth_hpid(args: argparse.Namespace) -> int:
+    from .data.synthetic import export_hpid
+
+    out = export_hpid(args.out, persons=args.persons, seed=args.seed, workers=args.workers)
+    print(f"wrote {args.persons} persons x 2 series x 93 poses in the HPID layout to {out}")
     return 0
 
 
@@ -71,6 +83,17 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
     _add_data_args(ev)
     ev.set_defaults(func=_evaluate)
+
+    sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",
+                        description="Render procedural 3D heads into the exact Pointing'04 layout (384x288 JPEGs "
+                                    "with the face-box .txt, 2 series x 93 poses per person), readable by --hpid. "
+                                    "Person p is subject(seed * 1000 + p). Written atomically: an interrupted "
+                                    "export leaves no folder at OUT.")
+    sy.add_argument("out", metavar="OUT", help="the folder to create (must not exist, or be empty)")
+    sy.add_argument("--persons", type=int, default=15, help="number of persons (1..99, default 15)")
+    sy.add_argument("--seed", type=int, default=0, help="which family of heads (default 0)")
+    sy.add_argument("--workers", type=int, default=None, help="render processes (default: one per CPU)")
+    sy.set_defaults(func=_synth_hpid)
     return parser
 
 
@@ -80,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         build_parser().error("--episodes and --steps must be >= 1")
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
         print(f"mjfrontal {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

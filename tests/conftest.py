@@ -42,3 +42,11 @@ def faces(hpid_path, cache_dir):
     from mjfrontal.data import load_hpid
 
     return load_hpid(hpid_path, cache_dir=cache_dir, progress=False)
+
+
+@pytest.fixture(scope="session")
+def synthetic_faces(cache_dir):
+    """The built-in procedural heads, exactly as a fresh machine builds them (rendered once per session)."""
+    from mjfrontal.data import load_faces
+
+    return load_faces(dataset="synthetic", cache_dir=cache_dir, progress=False)

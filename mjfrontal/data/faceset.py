@@ -14,17 +14,22 @@ class FaceSet:
 
     crops: (n_series, 93, 64, 64, 3) uint8 RGB, poses ordered as ``grid.POSES``.
     views: (n_series, 93, V, V, 3) uint8 RGB, the whole frame resized for display.
+    heads: for the procedural heads, the ``HeadParams`` of each series (the MuJoCo backend then flies around
+        the live 3D heads instead of the billboard of these images).
     """
 
     crops: np.ndarray
     views: np.ndarray
     source: str
+    heads: tuple | None = None  # procedural sets: the HeadParams of each series, for live 3D rendering
 
     def __post_init__(self):
         if self.crops.ndim != 5 or self.crops.shape[1:] != (len(POSE_INDEX), 64, 64, 3):
             raise ValueError(f"crops must have shape (n_series, 93, 64, 64, 3), got {self.crops.shape}")
         if self.views.shape[:2] != self.crops.shape[:2]:
             raise ValueError(f"views {self.views.shape} and crops {self.crops.shape} disagree on series/poses")
+        if self.heads is not None and len(self.heads) != self.crops.shape[0]:
+            raise ValueError(f"heads holds {len(self.heads)} entries for {self.crops.shape[0]} series")
         # The MDP grid as one contiguous array: (n_series, 7, 13, 64, 64, 3).
         object.__setattr__(self, "grid", np.ascontiguousarray(self.crops[:, np.asarray(GRID_POSE_INDEX)]))
 

@@ -75,5 +75,5 @@ def make_backend(name: str, faces: FaceSet) -> Backend:
     if name == "mujoco":
         from ..sim.backend import MujocoBackend  # imports MuJoCo's GL only when asked for
 
-        return MujocoBackend(faces.grid)
+        return MujocoBackend(faces.grid, heads=faces.heads)
     raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")

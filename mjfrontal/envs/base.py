@@ -19,7 +19,10 @@ class FrontalShotBase(gym.Env):
     """Shared machinery of the frontal-shot envs; subclasses define the action space and ``step``.
 
     Args:
-        faces / hpid: the face data (a FaceSet, or the HPID folder; else $MJFRONTAL_HPID).
+        faces / hpid / dataset: the face data: a FaceSet; or ``dataset="hpid"`` with the HPID folder (``hpid``,
+            else $MJFRONTAL_HPID); or ``dataset="synthetic"``, the built-in procedural heads, which the mujoco
+            backend flies around as live 3D heads. Unset, the HPID is used when a path is configured, else the
+            procedural heads.
         split: which series an episode may start in: "train" (persons 1-10 of HPID), "test" or "all".
         series: an explicit tuple of series indices (overrides ``split``).
         train_persons: persons in the train split (default: two thirds, i.e. 10 of HPID's 15).
@@ -32,7 +35,8 @@ class FrontalShotBase(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
 
-    def __init__(self, faces: FaceSet | None = None, hpid: str | os.PathLike | None = None, split: str = "train",
+    def __init__(self, faces: FaceSet | None = None, hpid: str | os.PathLike | None = None,
+                 dataset: str | None = None, split: str = "train",
                  series: tuple[int, ...] | None = None, train_persons: int | None = None,
                  backend: str = "mujoco", reward: str = "reference", target: tuple[float, float] = (0.0, 0.0),
                  max_episode_steps: int = 50, render_mode: str | None = None, cache_dir: str | None = None):
@@ -42,7 +46,7 @@ class FrontalShotBase(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         if max_episode_steps < 1:
             raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
-        self.faces = load_faces(faces, hpid, cache_dir=cache_dir)
+        self.faces = load_faces(faces, hpid, dataset, cache_dir=cache_dir)
         self.series_pool = self._series_pool(split, series, train_persons)
         self.reward_fn = EpisodeReward(reward)
         self.target = (float(target[0]), float(target[1]))

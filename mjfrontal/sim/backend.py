@@ -16,13 +16,15 @@ class MujocoBackend:
     Args:
         faces: uint8 RGB array (n_series, 7, 13, 64, 64, 3): series, tilt index, pan index (TILTS, PANS).
         params: SimParams (defaults: the documented nominal setup).
+        heads: one procedural ``HeadParams`` per series to fly around live 3D heads (seen at the exact
+            continuous pose) instead of the billboard of face images.
     """
 
-    def __init__(self, faces: np.ndarray, params: SimParams | None = None):
+    def __init__(self, faces: np.ndarray, params: SimParams | None = None, heads=None):
         self.params = params or SimParams()
         if not isinstance(self.params, SimParams):
             raise ValueError(f"params must be a SimParams, got {type(self.params).__name__}")
-        self.scene = build_scene(faces, self.params)
+        self.scene = build_scene(faces, self.params, heads=heads)
         self.data = mujoco.MjData(self.scene.model)
         self.flight = Flight(self.scene, self.data, self.params)
         self.renderer = FaceRenderer(self.scene, self.params)

@@ -30,6 +30,8 @@ class SimParams:
         head_pos: world position of the head centre, which is the orbit centre (m).
         head_yaw: yaw of the head frame about world z (deg); the face looks along the head frame's +x.
         face_size: side of the square face billboard (m); with ``radius`` it fixes the camera's field of view.
+        live_frame: side of the square the camera frames round a live 3D head's face centre (m): brow to
+            chin and cheek to cheek, as the HPID's face boxes frame it.
     Physics and control:
         timestep: physics step (s). 10 ms, one step per control tick, keeps the drone within 1 cm of the
             sphere (about 3 mm on single grid moves, 8 mm on long random walks) and the flown env above 1,000
@@ -58,6 +60,7 @@ class SimParams:
     head_pos: tuple[float, float, float] = (0.0, 0.0, 1.7)
     head_yaw: float = 0.0
     face_size: float = 0.25
+    live_frame: float = 0.15
 
     timestep: float = 0.01
     control_hz: float = 100.0
@@ -85,7 +88,7 @@ class SimParams:
     auto_zoom: bool = True
 
     def __post_init__(self):
-        positive = ("radius", "face_size", "timestep", "control_hz", "mass", "move_max_acc", "move_max_fall_acc", "move_max_snap", "move_max_speed",
+        positive = ("radius", "face_size", "live_frame", "timestep", "control_hz", "mass", "move_max_acc", "move_max_fall_acc", "move_max_snap", "move_max_speed",
                     "move_time_cap", "settle_pos_tol", "settle_vel_tol", "rate_max", "rate_acc", "rate_jerk")
         for name in positive:
             value = getattr(self, name)

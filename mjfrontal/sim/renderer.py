@@ -83,12 +83,30 @@ class FaceRenderer:
         self._view_opt = _options({0, 1, 2})
         self._gimbal = _fixed_camera(scene.gimbal_cam)
         self._third = _fixed_camera(scene.third_person_cam)
-        self._half = 0.5 * params.face_size
+        self._half = 0.5 * (params.face_size if scene.live_geoms is None else params.live_frame)
         self._mesh_rot = tuple(scene.billboard_rot.ravel().tolist())
         self._mesh_off = tuple(scene.billboard_off.tolist())
+        self._alpha = scene.model.geom_rgba[:, 3].copy()
+        if scene.live_geoms is not None:
+            self._obs.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1  # the plain wall behind the live head
         self.series = 0
         self.cell = (0, 0)
         _OPEN.add(self)
+
+    @property
+    def series(self) -> int:
+        return self._series
+
+    @series.setter
+    def series(self, series: int) -> None:
+        """Show this series: its atlas on the billboard, or (live heads) its head, the others hidden."""
+        self._series = series
+        live = self.scene.live_geoms
+        if live is not None:
+            alpha = self.scene.model.geom_rgba[:, 3]
+            alpha[live[0].start:live[-1].stop] = 0.0
+            alpha[live[series].start:live[series].stop] = self._alpha[live[series].start:live[series].stop]
+            alpha[self.scene.billboard_geom] = 0.0
 
     def frame_billboard(self, data: mujoco.MjData) -> None:
         """Point the billboard at the drone camera and show the face of the nearest grid pose.
@@ -133,7 +151,9 @@ class FaceRenderer:
 
     def _render_face(self, renderer: mujoco.Renderer, data, out=None) -> np.ndarray:
         renderer.update_scene(data, self._gimbal, self._obs_opt)
-        renderer.scene.nlight = 0  # update_scene adds the model's lights back each time
+        # update_scene adds the model's lights back each time: none for the emissive billboard; the live heads
+        # keep only the headlight (MuJoCo lists it first), which moves with the camera
+        renderer.scene.nlight = 1 if self.scene.live_geoms is not None else 0
         return renderer.render(out=out)
 
     def view(self, data: mujoco.MjData) -> np.ndarray:
@@ -143,6 +163,7 @@ class FaceRenderer:
             raise RuntimeError("the renderer is closed")
         if self._view is None:
             self._view = self._make_view_renderer()
+            self._view.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(self.scene.live_geoms is not None)
         self.frame_billboard(data)
         drone = self._render_face(self._view, data)
         self._view.update_scene(data, self._third, self._view_opt)

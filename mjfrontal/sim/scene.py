@@ -5,6 +5,10 @@ The face billboard: MuJoCo's renderer holds at most 1000 textures (mjMAXTEXTURE)
 material, and each grid cell is one quad mesh whose texture coordinates cover that cell. Showing pose (s, t, p)
 is then two integer writes: the billboard geom's material (series) and mesh (cell); no texture is touched
 inside a live render context.
+
+Live heads (``heads=``, the procedural heads of ``mjfrontal.data.synthetic``): each series is then a real 3D head
+on the head body, seen at the drone's exact pose. All of them are in the model; the renderer shows the current
+series' geoms and hides the others (a geom with alpha 0 is left out of the scene), and hides the billboard.
 """
 from __future__ import annotations
 
@@ -53,6 +57,7 @@ class Scene:
     series_material0: int    # material id of series 0; series s is series_material0 + s
     billboard_rot: np.ndarray  # (3, 3) mesh frame -> billboard frame (MuJoCo re-aligns meshes to their axes)
     billboard_off: np.ndarray  # (3,) mesh frame origin in the billboard frame
+    live_geoms: tuple[range, ...] | None = None  # live heads: geom ids of each series' head
 
 
 def _atlas(series_faces: np.ndarray) -> np.ndarray:
@@ -87,10 +92,37 @@ def _add_faces(spec: mujoco.MjSpec, faces: np.ndarray, half: float) -> None:
                   material="face_0", contype=0, conaffinity=0, group=1, mass=0.0)
 
 
-def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Path = TEMPLATE) -> Scene:
-    """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters."""
+def _add_live_heads(spec: mujoco.MjSpec, heads) -> None:
+    from ..data.synthetic import add_head  # the data layer's procedural heads
+    from ..data.synthetic.studio import BACKGROUND
+
+    boxes = []
+    for s, params in enumerate(heads):
+        body = spec.body("head").add_body(name=f"live_{s}")
+        points = add_head(body, spec, params, prefix=f"live{s}_", group=1, neck=False).points
+        boxes.append((points.min(axis=0) + points.max(axis=0)) / 2)
+    # The gimbal camera centres the face, as the HPID's face boxes do, not the head's centre.
+    spec.body("head").add_body(name="live_face", pos=np.mean(boxes, axis=0).tolist())
+    spec.camera("gimbal").targetbody = "live_face"
+    # The observation sees the head against a plain wall, as in the HPID (a uniform skybox), lit by the
+    # drone's own lamp (the headlight moves with the camera, as the HPID's lamps stood by the camera).
+    spec.add_texture(name="live_wall", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=16, height=16, rgb1=list(BACKGROUND),
+                     rgb2=list(BACKGROUND))
+    light = spec.visual.headlight
+    light.active, light.ambient, light.diffuse, light.specular = 1, [0.30] * 3, [0.55] * 3, [0.05] * 3
+
+
+def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Path = TEMPLATE,
+                heads=None) -> Scene:
+    """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters.
+
+    ``heads``: one ``HeadParams`` per series to fly around live 3D heads instead of the face billboard.
+    """
     params = params or SimParams()
     faces = check_faces(faces)
+    if heads is not None and len(heads) != faces.shape[0]:
+        raise ValueError(f"heads must hold one HeadParams per series ({faces.shape[0]}), got {len(heads)}")
     spec = mujoco.MjSpec.from_file(str(template))
     spec.option.timestep = params.timestep
     spec.visual.global_.offwidth = params.obs_size
@@ -112,6 +144,8 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Pa
     spec.camera("gimbal").fovy = params.fovy
 
     _add_faces(spec, faces, 0.5 * params.face_size)
+    if heads is not None:
+        _add_live_heads(spec, heads)
     model = spec.compile()
     dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "drone")]
     model.dof_damping[dof:dof + 3] = params.linear_drag  # world-frame linear velocity
@@ -136,10 +170,14 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Pa
         raise RuntimeError("the face quads compiled to different mesh frames")
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, model.mesh_quat[mesh0])
+    live = None
+    if heads is not None:
+        bodies = [oid(obj.mjOBJ_BODY, f"live_{s}") for s in range(len(heads))]
+        live = tuple(range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]) for b in bodies)
     return Scene(
         model=model, n_series=faces.shape[0], drone_body=oid(obj.mjOBJ_BODY, "drone"),
         head_body=oid(obj.mjOBJ_BODY, "head"), billboard_geom=bb, gimbal_cam=oid(obj.mjOBJ_CAMERA, "gimbal"),
         third_person_cam=oid(obj.mjOBJ_CAMERA, "third_person"),
         rotor_actuators=tuple(oid(obj.mjOBJ_ACTUATOR, n) for n in rotors), cell_mesh0=mesh0,
         series_material0=mat0, billboard_rot=rot.reshape(3, 3),
-        billboard_off=model.mesh_pos[mesh0].copy())
+        billboard_off=model.mesh_pos[mesh0].copy(), live_geoms=live)

@@ -1,0 +1,19 @@
+"""Procedural 3D heads: a built-in stand-in for the HPID for users without it.
+
+``subject(k)`` is a head (the same for a given k, forever), ``add_head`` puts one on any MjSpec body,
+``Studio`` renders HPID-like frames and face boxes, ``export_hpid`` writes a whole HPID-layout folder that
+``load_hpid`` reads, and ``contact_sheet`` draws a few for a look.
+"""
+import os
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
+os.environ.setdefault("LP_NUM_THREADS", "0")
+
+from .contact_sheet import contact_sheet  # noqa: E402
+from .export import export_hpid, person_subject  # noqa: E402
+from .head import BEARDS, HAIR_STYLES, HeadParams, series_variant, subject  # noqa: E402
+from .mjcf import FacePoints, add_head  # noqa: E402
+from .studio import Studio, camera_pose  # noqa: E402
+
+__all__ = ["BEARDS", "HAIR_STYLES", "FacePoints", "HeadParams", "Studio", "add_head", "camera_pose",
+           "contact_sheet", "export_hpid", "person_subject", "series_variant", "subject"]

@@ -1,0 +1,36 @@
+"""The built-in data set: procedural heads exported once into the cache in the HPID layout, then read by the
+HPID loader like the real database, so every HPID feature works on it."""
+from __future__ import annotations
+
+import os
+
+from ..cache import cache_root
+from ..faceset import FaceSet
+from ..grid import SERIES_PER_PERSON
+from ..hpid import load_hpid
+from .export import export_hpid, person_subject
+from .head import series_variant, subject
+
+VERSION = 1  # bump when the heads or the studio change what an export looks like
+PERSONS = 15
+SEED = 0
+
+
+def series_heads(persons: int = PERSONS, seed: int = SEED) -> tuple:
+    """The HeadParams of each series index of an export, as ``export_hpid`` rendered them."""
+    return tuple(series_variant(subject(person_subject(p, seed)), s)
+                 for p in range(1, persons + 1) for s in range(1, SERIES_PER_PERSON + 1))
+
+
+def load_synthetic(persons: int = PERSONS, seed: int = SEED, cache_dir: str | os.PathLike | None = None,
+                   progress: bool = True) -> FaceSet:
+    """The procedural heads as a FaceSet; the first call renders them into the cache (a progress bar shows)."""
+    if not isinstance(persons, int) or persons < 2:
+        raise ValueError(f"persons must be an int >= 2 (a train and a test person), got {persons!r}")
+    folder = cache_root(cache_dir) / f"synthetic-v{VERSION}-p{persons}-s{seed}"
+    if not folder.is_dir():
+        # one process: this runs inside any user script or vector-env worker, where spawning is not safe
+        export_hpid(folder, persons=persons, seed=seed, progress=progress, workers=1)
+    faces = load_hpid(folder, cache_dir=cache_dir, progress=progress)
+    return FaceSet(crops=faces.crops, views=faces.views, source=f"synthetic heads ({persons} persons, seed {seed})",
+                   heads=series_heads(persons, seed))

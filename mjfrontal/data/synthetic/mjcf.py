@@ -1,0 +1,55 @@
+"""Adding a procedural head to any MjSpec body: its materials, mesh assets and geoms, all named ``prefix + ...``.
+
+The head is purely visual (contype = conaffinity = 0) and adds no lights or cameras; the body's frame is the
+head frame (origin at the head centre, face along +x, +z up). Geom masses are set explicitly (about 5 kg in all)
+so that a head on a moving body weighs what a head does. A scene that has its own neck passes ``neck=False``.
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import mujoco
+import numpy as np
+
+from .head import HeadParams
+from .parts import build
+
+_MASS = {"skull": 4.0, "neck": 1.0}  # kg; every other part 10 g
+_KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
+          "capsule": mujoco.mjtGeom.mjGEOM_CAPSULE}
+
+
+class FacePoints(NamedTuple):
+    """Skin points of the face region (brow to chin, cheek to cheek) and their normals, in the head frame."""
+
+    points: np.ndarray
+    normals: np.ndarray
+
+
+def add_head(body: mujoco.MjsBody, spec: mujoco.MjSpec, params: HeadParams, prefix: str = "head_",
+             group: int = 0, neck: bool = True) -> FacePoints:
+    """Add head ``params`` to ``body`` of ``spec``; returns the face points (for face boxes)."""
+    g = build(params)
+    for part, mat in g.materials.items():
+        spec.add_material(name=prefix + part, rgba=list(mat.rgba), specular=mat.specular,
+                          shininess=mat.shininess, reflectance=0.0)
+    for m in g.meshes:
+        mesh = spec.add_mesh(name=prefix + m.name)
+        mesh.uservert = np.asarray(m.vertices, np.float32).ravel()
+        mesh.usernormal = np.asarray(m.normals, np.float32).ravel()
+        mesh.userface = np.asarray(m.faces, np.int32).ravel()
+        mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # shells are open surfaces
+        body.add_geom(name=prefix + m.name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
+                      material=prefix + m.part, contype=0, conaffinity=0, group=group,
+                      mass=_MASS.get(m.name, 0.01))
+    for pr in g.primitives:
+        if pr.name == "neck" and not neck:
+            continue
+        geom = body.add_geom(name=prefix + pr.name, type=_KINDS[pr.kind], material=prefix + pr.part,
+                             contype=0, conaffinity=0, group=group, mass=_MASS.get(pr.name, 0.01))
+        geom.size[:len(pr.size)] = pr.size
+        if pr.fromto is not None:
+            geom.fromto = list(pr.fromto)
+        else:
+            geom.pos, geom.quat = list(pr.pos), list(pr.quat)
+    return FacePoints(g.face_points, g.face_normals)
