@@ -70,11 +70,17 @@ def keras_agent(path: str) -> QNetworkAgent:
 
 
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
-    """An agent from a CLI spec: ``stay``, ``oracle`` or ``keras:PATH``."""
+    """An agent from a CLI spec: ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5) or ``pose:PATH`` (a
+    pose regressor from training/train_pose_regressor.py)."""
     if spec == "stay":
         return StayAgent()
     if spec == "oracle":
         return OracleAgent(target)
     if spec.startswith("keras:"):
         return keras_agent(spec.removeprefix("keras:"))
-    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle' or 'keras:PATH'")
+    if spec.startswith("pose:"):
+        from .pose import PoseControllerAgent, load_pose_net
+
+        path = spec.removeprefix("pose:")
+        return PoseControllerAgent(load_pose_net(path), name=f"pose regressor:{Path(path).name}")
+    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle', 'keras:PATH' or 'pose:PATH'")

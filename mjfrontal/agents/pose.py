@@ -1,0 +1,133 @@
+"""The paper's Pose Regressor baseline: the Table I CNN regressing tilt and pan, and a controller that moves
+the drone towards frontal from its estimate."""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, safe_open, save_file
+from tqdm.auto import tqdm
+
+from ..data import PANS, TILTS, FaceSet
+from .network import TableINet
+
+FORMAT = "mjfrontal-pose-v1"
+SCALE = torch.tensor([60.0, 90.0])  # the network predicts (tilt / 60, pan / 90)
+
+
+def preprocess(obs_rgb: torch.Tensor) -> torch.Tensor:
+    """(N, 64, 64, 3) RGB uint8 -> (N, 3, 64, 64) float in [-0.5, 0.5]."""
+    return obs_rgb.permute(0, 3, 1, 2).to(torch.float32) / 255.0 - 0.5
+
+
+@dataclass(frozen=True)
+class PoseConfig:
+    epochs: int = 40
+    batch_size: int = 64
+    lr: float = 1e-3
+    weight_decay: float = 1e-4
+    shift: int = 3          # random translation of up to this many pixels (augmentation)
+    brightness: float = 0.2  # random gain in [1 - b, 1 + b]
+    flip: bool = True       # mirror images with the pan negated
+    seed: int = 0
+
+
+def _grid_samples(faces: FaceSet, series: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:
+    images = torch.from_numpy(np.ascontiguousarray(faces.grid[list(series)])).reshape(-1, 64, 64, 3)
+    poses = torch.tensor([(t, p) for t in TILTS for p in PANS], dtype=torch.float32).repeat(len(series), 1)
+    return images, poses
+
+
+def _augment(x: torch.Tensor, y: torch.Tensor, cfg: PoseConfig, g: torch.Generator):
+    if cfg.flip:
+        flip = torch.rand(len(x), generator=g) < 0.5
+        x = torch.where(flip[:, None, None, None], x.flip(-1), x)
+        y = torch.where(flip[:, None], y * torch.tensor([1.0, -1.0]), y)
+    if cfg.shift:
+        dx, dy = (int(v) for v in torch.randint(-cfg.shift, cfg.shift + 1, (2,), generator=g))
+        x = torch.roll(x, shifts=(dy, dx), dims=(2, 3))
+    if cfg.brightness:
+        gain = 1 + (torch.rand(len(x), 1, 1, 1, generator=g) * 2 - 1) * cfg.brightness
+        x = (x + 0.5) * gain - 0.5
+    return x, y
+
+
+def train_pose_regressor(faces: FaceSet, series: tuple[int, ...], cfg: PoseConfig = PoseConfig(),
+                         progress: bool = True) -> TableINet:
+    """Fit the Table I CNN to (tilt, pan) of every grid image of ``series``; deterministic for a seed."""
+    torch.manual_seed(cfg.seed)
+    g = torch.Generator().manual_seed(cfg.seed)
+    images, poses = _grid_samples(faces, series)
+    x_all, y_all = preprocess(images), poses / SCALE
+    net = TableINet(n_outputs=2)
+    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * -(-len(x_all) // cfg.batch_size))
+    net.train()
+    for _ in tqdm(range(cfg.epochs), desc="pose regressor", unit="epoch", disable=not progress):
+        for idx in torch.randperm(len(x_all), generator=g).split(cfg.batch_size):
+            x, y = _augment(x_all[idx], y_all[idx], cfg, g)
+            loss = torch.nn.functional.smooth_l1_loss(net(x), y, beta=0.1)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            sched.step()
+    return net.eval()
+
+
+@torch.inference_mode()
+def predict(net: TableINet, obs_rgb: np.ndarray) -> np.ndarray:
+    """(N, 64, 64, 3) uint8 -> (N, 2) estimated (tilt, pan) in degrees."""
+    return (net(preprocess(torch.as_tensor(np.ascontiguousarray(obs_rgb)))) * SCALE).numpy()
+
+
+def pose_errors(net: TableINet, faces: FaceSet, series: tuple[int, ...]) -> tuple[float, float]:
+    """Mean absolute tilt and pan error (degrees) over every grid image of ``series``."""
+    images, poses = _grid_samples(faces, series)
+    err = np.abs(predict(net, images.numpy()) - poses.numpy()).mean(axis=0)
+    return float(err[0]), float(err[1])
+
+
+class PoseControllerAgent:
+    """Moves towards frontal from the regressor's estimate: the larger normalised error first, stay inside
+    half a grid step (7.5 degrees)."""
+
+    def __init__(self, net: TableINet, name: str = "pose regressor", deadband: float = 7.5):
+        self.net, self.name, self.deadband = net.eval(), name, deadband
+
+    def act(self, obs: np.ndarray, info: dict) -> int:
+        tilt, pan = predict(self.net, obs[None])[0]
+        if max(abs(tilt), abs(pan)) <= self.deadband:
+            return 0
+        if abs(pan) / 90.0 >= abs(tilt) / 60.0 and abs(pan) > self.deadband:
+            return 3 if pan > 0 else 4  # left lowers the pan, right raises it
+        return 1 if tilt > 0 else 2  # up lowers the tilt, down raises it
+
+
+def save_pose_net(net: TableINet, path: str | os.PathLike, **metadata) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(f".{path.name}.tmp")
+    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp),
+              metadata={"format": FORMAT, **{k: str(v) for k, v in metadata.items()}})
+    os.replace(tmp, path)
+    return path
+
+
+def load_pose_net(path: str | os.PathLike) -> TableINet:
+    path = Path(path)
+    try:
+        with safe_open(str(path), "pt") as f:
+            meta = dict(f.metadata() or {})
+        state = load_file(str(path))
+    except (SafetensorError, OSError) as exc:
+        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
+    if meta.get("format") != FORMAT:
+        raise ValueError(f"{path}: not a mjfrontal pose regressor (format {meta.get('format')!r}, "
+                         f"expected {FORMAT!r})")
+    net = TableINet(n_outputs=2)
+    net.load_state_dict(state)
+    return net.eval()

@@ -1,0 +1,38 @@
+"""The Pose Regressor baseline: it learns, it saves without pickle, its controller runs the protocol."""
+import numpy as np
+import pytest
+
+from mjfrontal.agents import make_agent
+from mjfrontal.agents.pose import PoseConfig, load_pose_net, pose_errors, predict, save_pose_net, train_pose_regressor
+from mjfrontal.evaluation import evaluate
+
+
+@pytest.fixture(scope="module")
+def small_net(faces):
+    return train_pose_regressor(faces, tuple(range(8)), PoseConfig(epochs=15, seed=1), progress=False)
+
+
+def test_it_learns_the_pose(small_net, faces):
+    tilt, pan = pose_errors(small_net, faces, tuple(range(8)))
+    # predicting frontal everywhere errs by 28.5 deg of tilt and 46.2 deg of pan on this grid
+    assert tilt < 0.6 * 28.5 and pan < 0.5 * 46.2, (tilt, pan)
+
+
+def test_training_is_deterministic(faces):
+    cfg = PoseConfig(epochs=1, seed=3)
+    a = train_pose_regressor(faces, (0, 1), cfg, progress=False)
+    b = train_pose_regressor(faces, (0, 1), cfg, progress=False)
+    x = np.asarray(faces.grid[5, :, :].reshape(-1, 64, 64, 3))
+    np.testing.assert_array_equal(predict(a, x), predict(b, x))
+
+
+def test_save_load_and_controller(small_net, faces, tmp_path):
+    path = save_pose_net(small_net, tmp_path / "pose.safetensors", data="hpid")
+    x = np.asarray(faces.grid[1].reshape(-1, 64, 64, 3))
+    np.testing.assert_array_equal(predict(load_pose_net(path), x), predict(small_net, x))
+    agent = make_agent(f"pose:{path}")
+    train, = evaluate(agent, splits=("train",), episodes=40, faces=faces, backend="lookup", progress=False)
+    assert train.mean_abs_tilt < train.start_abs_tilt and train.mean_abs_pan < train.start_abs_pan
+    (tmp_path / "junk.safetensors").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="junk.safetensors: not a readable safetensors file"):
+        load_pose_net(tmp_path / "junk.safetensors")

@@ -1,0 +1,50 @@
+"""Train the paper's Pose Regressor baseline (the Table I CNN regressing tilt and pan) on the train persons,
+report its mean absolute error on the test persons, and run its controller through the paper's protocol.
+
+    python training/train_pose_regressor.py --hpid ../shared/hpid --out runs/pose_hpid.safetensors
+    python training/train_pose_regressor.py --dataset synthetic --out runs/pose_synthetic.safetensors
+"""
+import argparse
+import json
+import sys
+from dataclasses import asdict, fields
+
+import torch
+
+from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, pose_errors, save_pose_net, train_pose_regressor
+from mjfrontal.data import load_faces
+from mjfrontal.evaluation import as_dicts, evaluate, markdown_table
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--dataset", choices=("hpid", "synthetic"), default=None,
+                        help="default: hpid when --hpid / $MJFRONTAL_HPID is set, else synthetic")
+    parser.add_argument("--hpid", default=None)
+    parser.add_argument("--out", default="runs/pose_regressor.safetensors")
+    parser.add_argument("--backend", choices=("mujoco", "lookup"), default="lookup",
+                        help="backend of the protocol run (default lookup: the images the regressor was fit on)")
+    parser.add_argument("--episodes", type=int, default=500)
+    for f in fields(PoseConfig):
+        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+    args = parser.parse_args(argv)
+    torch.set_num_threads(2)
+    cfg = PoseConfig(**{f.name: getattr(args, f.name) for f in fields(PoseConfig)})
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+    splits = faces.splits()
+    net = train_pose_regressor(faces, splits["train"], cfg)
+    tilt, pan = pose_errors(net, faces, splits["test"])
+    print(f"pose regressor on the test persons ({faces.source}): mean abs tilt {tilt:.2f}°, pan {pan:.2f}° "
+          "(paper, HPID: 16.67°, 13.71°)")
+    save_pose_net(net, args.out, data=faces.source, config=json.dumps(asdict(cfg)))
+    results = evaluate(PoseControllerAgent(net), faces=faces, backend=args.backend, episodes=args.episodes)
+    print(markdown_table(results))
+    with open(args.out.removesuffix(".safetensors") + ".json", "w") as f:
+        json.dump({"data": faces.source, "config": asdict(cfg), "test_abs_tilt": tilt, "test_abs_pan": pan,
+                   "protocol": as_dicts(results)}, f, indent=2)
+    print(f"wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
