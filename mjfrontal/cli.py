@@ -30,6 +30,9 @@ def _evaluate(args: argparse.Namespace) -> int:
     from .data import load_faces
     from .evaluation import as_dicts, evaluate, markdown_table
 
+    import torch
+
+    torch.set_num_threads(1)  # one observation at a time: a single thread is fastest and leaves the rest free
     specs = (["stay"] if args.baselines else []) + [a for a in args.agent if not (args.baselines and a == "stay")]
     agents = [make_agent(spec) for spec in specs]  # bad agent specs fail before the data loads
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
