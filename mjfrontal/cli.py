@@ -75,7 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
                                     "a Table II-style markdown table (mean episode reward, mean |final tilt|, "
                                     "mean |final pan|).")
     ev.add_argument("--agent", action="append", default=[], metavar="SPEC",
-                    help="stay | oracle | keras:PATH (the authors' HDF5 weights); repeatable")
+                    help="stay | oracle | keras:PATH (the authors' HDF5 weights) | PATH.safetensors (a DQN or "
+                         "pose regressor we trained); repeatable")
     ev.add_argument("--no-baselines", dest="baselines", action="store_false",
                     help="leave out the Stay rows printed for reference")
     ev.add_argument("--split", nargs="+", choices=("train", "test", "all"), default=["train", "test"])
@@ -86,6 +87,13 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
     _add_data_args(ev)
     ev.set_defaults(func=_evaluate)
+
+    from .training.cli import DESCRIPTION as TRAIN_DESCRIPTION, add_arguments as add_train_arguments, run as train
+
+    tr = sub.add_parser("train", help="train the paper's DQN (presets paper | default | smoke)",
+                        description=TRAIN_DESCRIPTION)
+    add_train_arguments(tr)
+    tr.set_defaults(func=train)
 
     sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",
                         description="Render procedural 3D heads into the exact Pointing'04 layout (384x288 JPEGs "

@@ -50,3 +50,14 @@ def synthetic_faces(cache_dir):
     from mjfrontal.data import load_faces
 
     return load_faces(dataset="synthetic", cache_dir=cache_dir, progress=False)
+
+
+@pytest.fixture
+def one_thread():
+    """One torch thread: on a shared CPU a second one can stall every op (see DQNConfig.torch_threads)."""
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

@@ -30,7 +30,7 @@ def test_save_load_and_controller(small_net, faces, tmp_path):
     path = save_pose_net(small_net, tmp_path / "pose.safetensors", data="hpid")
     x = np.asarray(faces.grid[1].reshape(-1, 64, 64, 3))
     np.testing.assert_array_equal(predict(load_pose_net(path), x), predict(small_net, x))
-    agent = make_agent(f"pose:{path}")
+    agent = make_agent(str(path))
     train, = evaluate(agent, splits=("train",), episodes=40, faces=faces, backend="lookup", progress=False)
     assert train.mean_abs_tilt < train.start_abs_tilt and train.mean_abs_pan < train.start_abs_pan
     (tmp_path / "junk.safetensors").write_bytes(b"junk")

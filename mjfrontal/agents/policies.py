@@ -70,17 +70,23 @@ def keras_agent(path: str) -> QNetworkAgent:
 
 
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
-    """An agent from a CLI spec: ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5) or ``pose:PATH`` (a
-    pose regressor from training/train_pose_regressor.py)."""
+    """An agent from a CLI spec: ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
+    a ``.safetensors`` file we trained (a DQN from training/train_dqn.py or a pose regressor from
+    training/train_pose_regressor.py; its metadata says which)."""
     if spec == "stay":
         return StayAgent()
     if spec == "oracle":
         return OracleAgent(target)
     if spec.startswith("keras:"):
         return keras_agent(spec.removeprefix("keras:"))
-    if spec.startswith("pose:"):
-        from .pose import PoseControllerAgent, load_pose_net
+    if spec.endswith(".safetensors"):
+        from ..training.weights import FORMAT as QNET_FORMAT, load_qnet, read_metadata
+        from .pose import FORMAT as POSE_FORMAT, PoseControllerAgent, load_pose_net
 
-        path = spec.removeprefix("pose:")
-        return PoseControllerAgent(load_pose_net(path), name=f"pose regressor:{Path(path).name}")
-    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle', 'keras:PATH' or 'pose:PATH'")
+        kind = read_metadata(spec).get("format")
+        if kind == QNET_FORMAT:
+            return load_qnet(spec)
+        if kind == POSE_FORMAT:
+            return PoseControllerAgent(load_pose_net(spec), name=f"pose regressor:{Path(spec).name}")
+        raise ValueError(f"{spec}: unknown weights format {kind!r} (expected {QNET_FORMAT!r} or {POSE_FORMAT!r})")
+    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle', 'keras:PATH' or PATH.safetensors")

@@ -1,0 +1,15 @@
+"""DQN training: the config and presets, the training loop, checkpoints and trained weights."""
+from .checkpoint import CheckpointError, latest_checkpoint, list_checkpoints
+from .config import PRESETS, DQNConfig, get_preset
+from .weights import WeightsError, load_qnet, load_table_i, rgb01_preprocess, save_qnet
+
+
+def train_dqn(*args, **kwargs) -> dict:
+    """See :func:`mjfrontal.training.dqn.train_dqn` (imported on first use: it pulls in tensorboard)."""
+    from .dqn import train_dqn as _train
+
+    return _train(*args, **kwargs)
+
+
+__all__ = ["CheckpointError", "DQNConfig", "PRESETS", "WeightsError", "get_preset", "latest_checkpoint",
+           "list_checkpoints", "load_qnet", "load_table_i", "rgb01_preprocess", "save_qnet", "train_dqn"]

@@ -1,0 +1,200 @@
+"""Full training checkpoints without pickle: everything a resumed run needs to go on as if never stopped.
+
+A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
+  model.safetensors       q_net.* and q_net_target.* state dicts
+  optimizer.safetensors   the optimizer's per-parameter state (RMSprop: square_avg, step)
+  replay.npz              the replay buffer arrays, pos and full; numpy's global RNG keys; torch's RNG state
+  state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
+It is written into a temporary folder and renamed into place, so a folder with its final name is complete.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors import SafetensorError
+from safetensors.torch import load_file, save_file
+
+VERSION = 1
+FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
+BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+PREFIX = "step_"
+
+
+class CheckpointError(ValueError):
+    """A checkpoint folder that cannot be resumed from."""
+
+
+def checkpoint_root(out_dir: str | os.PathLike) -> Path:
+    return Path(out_dir) / "checkpoints"
+
+
+def list_checkpoints(out_dir: str | os.PathLike) -> list[Path]:
+    """Complete checkpoint folders, oldest first (temporary folders start with '.' and are left out)."""
+    root = checkpoint_root(out_dir)
+    if not root.is_dir():
+        return []
+    found = [p for p in root.iterdir() if p.is_dir() and p.name.startswith(PREFIX) and p.name[len(PREFIX):].isdigit()]
+    return sorted(found, key=lambda p: int(p.name[len(PREFIX):]))
+
+
+def latest_checkpoint(out_dir: str | os.PathLike) -> Path:
+    found = list_checkpoints(out_dir)
+    if not found:
+        raise FileNotFoundError(f"no checkpoint to resume from in {checkpoint_root(out_dir)}")
+    return found[-1]
+
+
+def _base_env(model):
+    return model.get_env().unwrapped.envs[0].unwrapped
+
+
+def _optimizer_tensors(optimizer: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    return {f"{i}.{name}": value.detach().contiguous().clone()
+            for i, state in optimizer.state_dict()["state"].items() for name, value in state.items()
+            if torch.is_tensor(value)}
+
+
+def _write_json(path: Path, data: dict) -> None:
+    path.write_text(json.dumps(data, indent=1))
+
+
+def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int = 2) -> Path:
+    """Checkpoint ``model`` (a DoubleDQN between two env steps) under ``out_dir``; keep the newest ``keep``."""
+    root = checkpoint_root(out_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / f"{PREFIX}{model.num_timesteps:07d}"
+    tmp = root / f".tmp-{final.name}-{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+
+    nets = {f"q_net.{k}": v for k, v in model.q_net.state_dict().items()}
+    nets |= {f"q_net_target.{k}": v for k, v in model.q_net_target.state_dict().items()}
+    save_file({k: v.detach().contiguous().clone() for k, v in nets.items()}, str(tmp / "model.safetensors"))
+    save_file(_optimizer_tensors(model.policy.optimizer), str(tmp / "optimizer.safetensors"))
+
+    buffer = model.replay_buffer
+    np_state = np.random.get_state(legacy=True)
+    arrays = {name: getattr(buffer, name) for name in BUFFER_ARRAYS}
+    arrays |= {"pos": np.asarray(buffer.pos), "full": np.asarray(buffer.full),
+               "np_global_keys": np_state[1], "torch_rng": torch.get_rng_state().numpy()}
+    np.savez(tmp / "replay.npz", **arrays)
+
+    env = _base_env(model)
+    state = {
+        "version": VERSION, "step": model.num_timesteps,
+        "num_timesteps": model.num_timesteps, "n_updates": model._n_updates, "n_calls": model._n_calls,
+        "episodes": model._episode_num, "exploration_rate": model.exploration_rate,
+        "progress_remaining": model._current_progress_remaining,
+        "train_stats": model._stats.tolist() if hasattr(model, "_stats") else None,  # the episode's so far
+        "np_global": {"pos": int(np_state[2]), "has_gauss": int(np_state[3]), "cached_gaussian": float(np_state[4])},
+        "env_rng": env.np_random.bit_generator.state,
+        "action_space_rng": model.action_space.np_random.bit_generator.state,
+        # at an episode boundary the next episode has already started: resuming restarts that same one
+        "env_start": ({"series": env.series, "tilt": env.tilt, "pan": env.pan} if env.steps == 0 else None),
+        "optimizer": {"class": type(model.policy.optimizer).__name__,
+                      "param_groups": [{k: v for k, v in g.items() if k != "params"}
+                                       for g in model.policy.optimizer.state_dict()["param_groups"]]},
+        "config": config,
+    }
+    _write_json(tmp / "state.json", state)
+    for name in FILES:
+        with open(tmp / name, "rb") as f:
+            os.fsync(f.fileno())
+    if final.exists():
+        shutil.rmtree(final)
+    os.rename(tmp, final)
+    for old in list_checkpoints(out_dir)[:-keep]:
+        shutil.rmtree(old, ignore_errors=True)
+    return final
+
+
+def read_state(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    missing = [name for name in FILES if not (path / name).is_file()]
+    if missing:
+        raise CheckpointError(f"checkpoint {path} is incomplete: missing {', '.join(missing)}")
+    try:
+        state = json.loads((path / "state.json").read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise CheckpointError(f"{path / 'state.json'}: not valid JSON ({exc})") from exc
+    if state.get("version") != VERSION:
+        raise CheckpointError(f"{path / 'state.json'}: checkpoint version {state.get('version')!r}, "
+                              f"expected {VERSION}")
+    return state
+
+
+def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError) as exc:
+        raise CheckpointError(f"{path}: corrupted safetensors file ({exc})") from exc
+
+
+def load_checkpoint(model, path: str | os.PathLike) -> dict:
+    """Restore ``model`` (built from the same config) from the checkpoint folder ``path``; returns its state.
+
+    The env starts a new episode: the one the uninterrupted run had just started when the checkpoint fell
+    on an episode boundary, else a fresh one.
+    """
+    path = Path(path)
+    state = read_state(path)
+    nets = _load_tensors(path / "model.safetensors")
+    try:
+        for name, net in (("q_net", model.q_net), ("q_net_target", model.q_net_target)):
+            net.load_state_dict({k[len(name) + 1:]: v for k, v in nets.items() if k.startswith(name + ".")})
+    except RuntimeError as exc:
+        raise CheckpointError(f"{path / 'model.safetensors'}: does not fit the network ({exc})") from exc
+
+    opt = model.policy.optimizer
+    tensors = _load_tensors(path / "optimizer.safetensors")
+    per_param: dict[int, dict] = {}
+    for key, value in tensors.items():
+        index, name = key.split(".", 1)
+        per_param.setdefault(int(index), {})[name] = value
+    try:
+        opt.load_state_dict({"state": per_param, "param_groups": opt.state_dict()["param_groups"]})
+    except (ValueError, KeyError) as exc:
+        raise CheckpointError(f"{path / 'optimizer.safetensors'}: does not fit the optimizer ({exc})") from exc
+
+    try:
+        with np.load(path / "replay.npz", allow_pickle=False) as data:
+            arrays = {name: data[name] for name in data.files}
+    except (ValueError, OSError, EOFError) as exc:
+        raise CheckpointError(f"{path / 'replay.npz'}: unreadable ({exc})") from exc
+    buffer = model.replay_buffer
+    for name in BUFFER_ARRAYS:
+        mine = getattr(buffer, name)
+        if name not in arrays or arrays[name].shape != mine.shape or arrays[name].dtype != mine.dtype:
+            got = arrays[name].shape if name in arrays else "nothing"
+            raise CheckpointError(f"{path / 'replay.npz'}: {name} is {got}, the configured buffer holds "
+                                  f"{mine.shape} {mine.dtype}")
+        mine[...] = arrays[name]
+    buffer.pos, buffer.full = int(arrays["pos"]), bool(arrays["full"])
+
+    model.num_timesteps = state["num_timesteps"]
+    model._n_updates, model._n_calls = state["n_updates"], state["n_calls"]
+    model._episode_num = state["episodes"]
+    model.exploration_rate = state["exploration_rate"]
+    model._current_progress_remaining = state["progress_remaining"]
+    if hasattr(model, "invalidate_target_cache"):
+        model.invalidate_target_cache()
+    if state.get("train_stats") is not None:
+        model._stats[:] = torch.tensor(state["train_stats"])
+
+    vec = model.get_env()
+    if state["env_start"] is not None:
+        vec.set_options(state["env_start"])
+    model._last_obs = vec.reset()  # uses (and spends) the seed the model set; the RNG states come after
+    model._last_episode_starts = np.ones((vec.num_envs,), dtype=bool)
+
+    g = state["np_global"]
+    np.random.set_state(("MT19937", arrays["np_global_keys"], g["pos"], g["has_gauss"], g["cached_gaussian"]))
+    torch.set_rng_state(torch.from_numpy(arrays["torch_rng"]))
+    _base_env(model).np_random.bit_generator.state = state["env_rng"]
+    model.action_space.np_random.bit_generator.state = state["action_space_rng"]
+    return state

@@ -1,0 +1,93 @@
+"""Command line of DQN training, shared by ``training/train_dqn.py`` and ``mjfrontal train``."""
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+from .config import PRESETS, DQNConfig, get_preset
+
+DESCRIPTION = ("Train the paper's DQN agent on the discrete env (train split), evaluating every --eval-every "
+               "steps with the paper's protocol (Table III rows) and keeping the best checkpoint on the train "
+               "split.")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
+    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
+                        help="paper: the authors' run (800k steps); default: a faster first run (the default); "
+                             "smoke: a few hundred steps")
+    parser.add_argument("--total-steps", type=int, metavar="N",
+                        help="env steps to train for (overrides the preset)")
+    parser.add_argument("--eval-every", type=int, metavar="N", help="steps between checkpoints + evaluations")
+    parser.add_argument("--eval-episodes", type=int, metavar="N", help="protocol episodes per split (paper: 500)")
+    parser.add_argument("--backend", choices=("lookup", "mujoco"), help="observation backend (default: lookup)")
+    parser.add_argument("--seed", type=int, help="training seed")
+    parser.add_argument("--threads", type=int, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
+    parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
+                        help="float32 convolutions even where the CPU has bf16")
+    parser.add_argument("--dataset", choices=("hpid", "synthetic"), default=None,
+                        help="hpid (--hpid or $MJFRONTAL_HPID) or synthetic (the built-in procedural heads); "
+                             "default: hpid when a path is set, else synthetic")
+    parser.add_argument("--hpid", metavar="PATH", help="the HPID folder; default $MJFRONTAL_HPID")
+    parser.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache (default ~/.cache/mjfrontal)")
+    parser.add_argument("--out", metavar="DIR", help="run folder (default runs/dqn-<preset>)")
+    parser.add_argument("--resume", action="store_true",
+                        help="continue the run in --out from its last checkpoint (its config.json is reused)")
+    parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    return parser
+
+
+def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
+    return add_arguments(argparse.ArgumentParser(prog=prog, description=DESCRIPTION))
+
+
+OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
+             "backend": "backend", "seed": "seed", "threads": "torch_threads", "bf16": "bf16"}
+
+
+def out_dir(args: argparse.Namespace) -> Path:
+    return Path(args.out or f"runs/dqn-{args.preset or 'default'}")
+
+
+def config_from_args(args: argparse.Namespace) -> DQNConfig:
+    """The preset with the command line's overrides; on --resume the run's own config.json is the base."""
+    overrides = {field: getattr(args, arg) for arg, field in OVERRIDES.items() if getattr(args, arg) is not None}
+    if not args.resume:
+        return get_preset(args.preset or "default", **overrides)
+    path = out_dir(args) / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"cannot resume: no {path} (no run was started in {path.parent})")
+    saved = DQNConfig.from_dict(json.loads(path.read_text()))
+    if args.preset is not None and args.preset != saved.preset:
+        raise ValueError(f"cannot resume {path.parent} (preset {saved.preset!r}) with --preset {args.preset}")
+    return saved.replace(**overrides)
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..data import load_faces
+    from .dqn import train_dqn
+
+    config = config_from_args(args)  # bad settings fail before the data loads
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir, progress=args.progress)
+    summary = train_dqn(config, faces, out_dir(args), resume=args.resume, progress=args.progress)
+    best = summary["best"]
+    print(f"trained {summary['steps']:,} steps ({summary['episodes']:,} episodes) in {summary['seconds'] / 60:.1f} min "
+          f"({summary['steps_per_s']:.0f} steps/s); run folder {summary['out_dir']}", file=sys.stderr)
+    if best:
+        print(f"best on the train split: step {best['step']:,} (mean reward {best['train_reward']:.2f}) -> "
+              f"{best['path']}", file=sys.stderr)
+    return 0
+
+
+def main(argv: list[str] | None = None, prog: str | None = None) -> int:
+    parser = build_parser(prog)
+    args = parser.parse_args(argv)
+    for name in ("total_steps", "eval_every", "eval_episodes", "threads"):
+        if getattr(args, name) is not None and getattr(args, name) < 1:
+            parser.error(f"--{name.replace('_', '-')} must be >= 1")
+    try:
+        return run(args)
+    except (ValueError, FileNotFoundError, FileExistsError) as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2

@@ -1,0 +1,156 @@
+"""Every DQN training hyperparameter in one frozen dataclass, and the presets.
+
+``paper`` is the authors' train.py (keras-rl 0.4 DQNAgent) setting for setting. What keras-rl did that this
+pipeline does not copy: after each episode keras-rl stores one extra dummy transition (never sampled) and
+runs one extra update, i.e. 51 updates and 51 buffer slots per 50-step episode.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import torch
+
+from ..envs.backends import BACKENDS
+from ..envs.reward import VARIANTS
+
+
+@dataclass(frozen=True)
+class DQNConfig:
+    preset: str = "custom"
+    total_steps: int = 150_000
+    max_episode_steps: int = 50
+    # Replay and updates
+    buffer_size: int = 10_000
+    batch_size: int = 32
+    learning_starts: int = 1_000  # env steps of random actions before the first update
+    train_freq: int = 1  # env steps per update round
+    gradient_steps: int = 1
+    target_update_interval: int = 1_000  # hard copy every this many env steps
+    # keras-rl's nb_max_episode_steps makes the 50th step terminal; False copies that (no bootstrap)
+    bootstrap_on_truncation: bool = True
+    # Loss and optimizer (RMSprop; Keras' rho is torch's alpha)
+    huber_delta: float = 1.0
+    learning_rate: float = 2.5e-4
+    rmsprop_alpha: float = 0.9
+    rmsprop_eps: float = 1e-7
+    rmsprop_momentum: float = 0.0
+    rmsprop_centered: bool = False
+    max_grad_norm: float | None = None  # None: no clipping
+    gamma: float = 0.95
+    # Batch norm running statistics: torch's momentum, 1 - Keras' (Keras 0.99 -> 0.01)
+    bn_momentum: float = 0.01
+    # Linear epsilon-greedy schedule, in env steps (keras-rl's LinearAnnealedPolicy)
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.1
+    exploration_steps: int = 75_000
+    # Evaluation (the paper's protocol) and checkpoints
+    eval_every: int = 100_000
+    eval_episodes: int = 500
+    eval_steps: int = 20
+    eval_seed: int = 12345
+    keep_checkpoints: int = 2  # full checkpoints (with the replay buffer) kept; weights files are all kept
+    # Environment
+    backend: str = "lookup"
+    reward: str = "reference"
+    seed: int = 1
+    # Speed: None means auto. bf16: where the CPU has native bf16. target_cache: where the buffer is at most
+    # 16 target intervals (each update then evaluates the target network on fewer samples than a batch).
+    # torch_threads: 1 -- a batch-32 update of this small network gains ~1.3x from a second thread on an
+    # idle CPU, but loses 3-100x when another process holds a core (every parallel op then waits for a
+    # descheduled thread), as on a shared machine.
+    bf16: bool | None = None
+    torch_threads: int | None = None
+    target_cache: bool | None = None
+
+    def __post_init__(self):
+        positive = ("total_steps", "max_episode_steps", "buffer_size", "batch_size", "train_freq",
+                    "target_update_interval", "exploration_steps", "eval_every", "eval_episodes", "eval_steps",
+                    "keep_checkpoints")
+        bad = [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
+        if self.learning_starts < 0 or self.gradient_steps < 0:
+            bad.append("learning_starts and gradient_steps must be >= 0")
+        if not 0 < self.gamma <= 1 or self.learning_rate <= 0:
+            bad.append(f"gamma={self.gamma}, learning_rate={self.learning_rate}")
+        if self.backend not in BACKENDS:
+            bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
+        if self.reward not in VARIANTS:
+            bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
+        if self.torch_threads is not None and self.torch_threads < 1:
+            bad.append(f"torch_threads={self.torch_threads}")
+        if bad:
+            raise ValueError("invalid DQN config: " + ", ".join(bad))
+
+    @property
+    def exploration_fraction(self) -> float:
+        """SB3's form of the schedule: a fraction of ``total_steps`` (above 1 when it outlasts the run)."""
+        return self.exploration_steps / self.total_steps
+
+    def epsilon(self, step: int) -> float:
+        """The exploration rate after ``step`` env steps."""
+        frac = min(step / self.exploration_steps, 1.0)
+        return self.exploration_initial_eps + frac * (self.exploration_final_eps - self.exploration_initial_eps)
+
+    def replace(self, **changes) -> "DQNConfig":
+        return dataclasses.replace(self, **changes)
+
+    def resolved(self) -> "DQNConfig":
+        """The config with the auto settings decided for this machine."""
+        return self.replace(
+            bf16=bf16_supported() if self.bf16 is None else self.bf16,
+            torch_threads=self.torch_threads or 1,
+            target_cache=(self.buffer_size <= 16 * self.target_update_interval if self.target_cache is None
+                          else self.target_cache))
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "DQNConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown DQN config field(s) {sorted(unknown)}")
+        return cls(**data)
+
+
+PAPER = DQNConfig(
+    preset="paper", total_steps=800_000, max_episode_steps=50, buffer_size=500, batch_size=32,
+    learning_starts=500, train_freq=1, gradient_steps=1, target_update_interval=500,
+    bootstrap_on_truncation=False, huber_delta=1.0, learning_rate=5e-5, rmsprop_alpha=0.9, rmsprop_eps=1e-7,
+    max_grad_norm=None, gamma=0.95, bn_momentum=0.01, exploration_initial_eps=1.0, exploration_final_eps=0.1,
+    exploration_steps=900_000, eval_every=100_000, eval_episodes=500, seed=1)
+
+# A first run on a CPU laptop (~30 min here at ~12 ms a step): a replay pool 20x the paper's (0.25 GB), a 5x
+# learning rate, exploration over half the run, time limits bootstrapped (the state does not show the
+# step count), evaluations every 25k steps. Untuned.
+DEFAULT = DQNConfig(
+    preset="default", total_steps=150_000, buffer_size=10_000, batch_size=32, learning_starts=1_000,
+    target_update_interval=1_000, bootstrap_on_truncation=True, learning_rate=2.5e-4, max_grad_norm=None,
+    gamma=0.95, exploration_steps=75_000, exploration_final_eps=0.1, eval_every=25_000)
+
+# For tests: a few hundred steps, short evaluations.
+SMOKE = DQNConfig(
+    preset="smoke", total_steps=400, buffer_size=200, batch_size=16, learning_starts=100,
+    target_update_interval=100, learning_rate=1e-4, exploration_steps=300, eval_every=200, eval_episodes=10,
+    seed=0)
+
+PRESETS = {"paper": PAPER, "default": DEFAULT, "smoke": SMOKE}
+
+
+def get_preset(name: str, **overrides) -> DQNConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}: expected one of {sorted(PRESETS)}")
+    return PRESETS[name].replace(**overrides)
+
+
+def bf16_supported() -> bool:
+    """oneDNN can run bf16 here and the CPU does it natively (AVX512-BF16 or AMX-BF16), not emulated."""
+    if not (torch.backends.mkldnn.is_available() and torch.ops.mkldnn._is_mkldnn_bf16_supported()):
+        return False
+    try:
+        with open("/proc/cpuinfo") as f:
+            flags = next((line for line in f if line.startswith("flags")), "").split()
+    except OSError:
+        return False
+    return "avx512_bf16" in flags or "amx_bf16" in flags

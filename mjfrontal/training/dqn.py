@@ -1,0 +1,271 @@
+"""DQN training on the discrete env, with the paper's Table III evaluations along the way.
+
+Run folder layout (``out_dir``):
+  config.json                    the resolved DQNConfig
+  log.csv, tb/                   per-episode log and its TensorBoard scalars
+  table3.csv                     one protocol evaluation per checkpoint (step 0 is the untrained "Initial")
+  weights/step_XXXXXXX.safetensors  the Table I network at each checkpoint (see weights.py)
+  best.safetensors               the checkpoint with the highest train-split mean reward (as the paper chose)
+  checkpoints/step_XXXXXXX/      full state for resuming (the newest ``keep_checkpoints``)
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
+from torch import nn
+from tqdm.auto import tqdm
+
+from ..agents.dqn import DoubleDQN, table_i_policy_kwargs, to_table_i
+from ..agents.policies import QNetworkAgent
+from ..envs.frontal_shot import FrontalShotEnv
+from ..evaluation.protocol import evaluate
+from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
+from .config import DQNConfig
+from .logs import LOG_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
+from .weights import rgb01_preprocess, save_qnet
+
+# Settings a resumed run may change; any other difference from the run's config.json is an error.
+RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpoints", "torch_threads", "bf16",
+                     "target_cache")
+
+
+def make_env(config: DQNConfig, faces) -> VecTransposeImage:
+    env = FrontalShotEnv(faces=faces, split="train", backend=config.backend, reward=config.reward,
+                         max_episode_steps=config.max_episode_steps)
+    return VecTransposeImage(DummyVecEnv([lambda: Monitor(env)]))
+
+
+def make_model(config: DQNConfig, env) -> DoubleDQN:
+    """The SB3 DoubleDQN for a resolved ``config`` (seeded: the same config gives the same initial network)."""
+    policy_kwargs = table_i_policy_kwargs() | {
+        "optimizer_class": torch.optim.RMSprop,
+        "optimizer_kwargs": {"alpha": config.rmsprop_alpha, "eps": config.rmsprop_eps,
+                             "momentum": config.rmsprop_momentum, "centered": config.rmsprop_centered,
+                             "foreach": True}}
+    model = DoubleDQN(
+        "CnnPolicy", env, learning_rate=config.learning_rate, buffer_size=config.buffer_size,
+        learning_starts=config.learning_starts, batch_size=config.batch_size, tau=1.0, gamma=config.gamma,
+        train_freq=(config.train_freq, "step"), gradient_steps=config.gradient_steps,
+        replay_buffer_kwargs={"handle_timeout_termination": config.bootstrap_on_truncation},
+        target_update_interval=config.target_update_interval, exploration_fraction=config.exploration_fraction,
+        exploration_initial_eps=config.exploration_initial_eps, exploration_final_eps=config.exploration_final_eps,
+        max_grad_norm=math.inf if config.max_grad_norm is None else config.max_grad_norm,
+        policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
+        bf16=bool(config.bf16), target_cache=bool(config.target_cache), huber_delta=config.huber_delta)
+    for module in model.policy.modules():
+        if isinstance(module, nn.BatchNorm2d):
+            module.momentum = config.bn_momentum
+    return model
+
+
+def greedy_agent(model, name: str) -> QNetworkAgent:
+    """The evaluation agent: a float32 TableINet copy of the online network, fed RGB / 255."""
+    return QNetworkAgent(to_table_i(model.q_net), rgb01_preprocess, name=name)
+
+
+class TrainingCallback(BaseCallback):
+    """Progress bar, per-episode log, and every ``eval_every`` steps: checkpoint, protocol evaluation, best."""
+
+    def __init__(self, run: "Run", progress: bool):
+        super().__init__()
+        self.run, self.progress = run, progress
+        self.pbar = None
+        self._pending = 0
+        self._last_t = self._last_step = None
+
+    def _on_training_start(self) -> None:
+        self.pbar = tqdm(total=self.run.config.total_steps, initial=self.num_timesteps, unit="step",
+                         desc="DQN", disable=not self.progress, dynamic_ncols=True, smoothing=0.05)
+        self.run.catch_up(self.model)
+        self._last_t, self._last_step = time.perf_counter(), self.num_timesteps
+
+    def _on_step(self) -> bool:
+        self._pending += 1
+        for i, done in enumerate(self.locals["dones"]):
+            if done:
+                self._log_episode(self.locals["infos"][i]["episode"])
+        return True
+
+    def _log_episode(self, episode: dict) -> None:
+        now, step = time.perf_counter(), self.num_timesteps
+        stats = self.model.pop_train_stats()
+        eps = self.model.exploration_schedule(1.0 - step / self.model._total_timesteps)
+        row = {"step": step, "episode": self.model._episode_num + 1, "episode_reward": float(episode["r"]),
+               "epsilon": float(eps), "mean_q": stats["mean_q"], "loss": stats["loss"],
+               "steps_per_s": (step - self._last_step) / max(now - self._last_t, 1e-9)}
+        self._last_t, self._last_step = now, step
+        self.run.log_episode(row)
+        self.pbar.update(self._pending)
+        self._pending = 0
+        self.pbar.set_postfix(eps=f"{eps:.3f}", R=f"{row['episode_reward']:.1f}", refresh=False)
+
+    def _on_rollout_start(self) -> None:
+        # between two env steps: the previous step's transition, schedule and update are all done
+        if self.num_timesteps % self.run.config.eval_every == 0:
+            started = time.perf_counter()
+            self.run.checkpoint(self.model)
+            self._last_t += time.perf_counter() - started  # steps/s counts training time only
+
+    def _on_training_end(self) -> None:
+        self.run.checkpoint(self.model)
+        self.pbar.update(self._pending)
+        self.pbar.close()
+
+
+class Run:
+    """The files of one training run and the checkpoint / evaluation / best-model bookkeeping."""
+
+    def __init__(self, config: DQNConfig, faces, out_dir: Path, resume_step: int | None, progress: bool):
+        self.config, self.faces, self.out, self.progress = config, faces, out_dir, progress
+        self.log = CsvTable(out_dir / "log.csv", LOG_FIELDS)
+        self.table3 = CsvTable(out_dir / "table3.csv", TABLE3_FIELDS)
+        if resume_step is not None:
+            self.log.truncate(resume_step)
+            self.table3.truncate(resume_step)
+        self.scalars = Scalars(out_dir / "tb", purge_step=None if resume_step is None else resume_step + 1)
+        self.last_checkpoint = resume_step
+        self._say(TABLE3_HEADER)
+        for row in self.table3.rows():
+            self._say(self._line(row))
+
+    def _say(self, text: str) -> None:
+        if self.progress:
+            tqdm.write(text)
+        else:
+            print(text, flush=True)
+
+    @staticmethod
+    def _line(row: dict) -> str:
+        return table3_line(row, "Initial" if row["step"] == 0 else None)
+
+    def weights_path(self, step: int) -> Path:
+        return self.out / "weights" / f"step_{step:07d}.safetensors"
+
+    def log_episode(self, row: dict) -> None:
+        self.log.append(row)
+        self.scalars.add(row, row["step"])
+
+    def checkpoint(self, model) -> None:
+        step = model.num_timesteps
+        if step == self.last_checkpoint:
+            return
+        save_checkpoint(model, self.out, self.config.to_dict(), keep=self.config.keep_checkpoints)
+        self.last_checkpoint = step
+        self._evaluate(model, step)
+
+    def catch_up(self, model) -> None:
+        """At (re)start: the step-0 checkpoint, or the evaluation a kill may have cut off."""
+        if self.last_checkpoint is None:
+            self.checkpoint(model)
+        elif not any(r["step"] == self.last_checkpoint for r in self.table3.rows()):
+            self._evaluate(model, self.last_checkpoint)
+        else:
+            self._save_weights(model, self.last_checkpoint)
+            self._update_best()
+
+    def _save_weights(self, model, step: int) -> None:
+        with torch.random.fork_rng(devices=[]):
+            save_qnet(to_table_i(model.q_net), self.weights_path(step), step=str(step))
+
+    def _evaluate(self, model, step: int) -> None:
+        self._save_weights(model, step)
+        np_state = np.random.get_state()  # the evaluation must not move the training's RNG streams
+        with torch.random.fork_rng(devices=[]):
+            agent = greedy_agent(model, f"D-RL step {step}")
+            results = evaluate(agent, splits=("train", "test"), episodes=self.config.eval_episodes,
+                               seed=self.config.eval_seed, steps=self.config.eval_steps, progress=False,
+                               faces=self.faces, backend=self.config.backend, reward=self.config.reward)
+        np.random.set_state(np_state)
+        row = {"step": step}
+        for r in results:
+            row |= {f"{r.split}_reward": r.mean_reward, f"{r.split}_tilt": r.mean_abs_tilt,
+                    f"{r.split}_pan": r.mean_abs_pan}
+        self.table3.append(row)
+        self.scalars.add(row, step)
+        self._say(self._line(row))
+        self._update_best()
+
+    def best_row(self) -> dict | None:
+        trained = [r for r in self.table3.rows() if r["step"] > 0]
+        return max(trained, key=lambda r: r["train_reward"]) if trained else None  # first of ties
+
+    def _update_best(self) -> None:
+        best = self.best_row()
+        if best is None:
+            return
+        src, dst = self.weights_path(int(best["step"])), self.out / "best.safetensors"
+        tmp = dst.with_name(".best.safetensors.tmp")
+        shutil.copyfile(src, tmp)
+        os.replace(tmp, dst)
+
+    def close(self) -> None:
+        self.scalars.close()
+
+
+def _check_resumable(config: DQNConfig, out_dir: Path) -> DQNConfig:
+    path = out_dir / "config.json"
+    if not path.is_file():
+        raise FileNotFoundError(f"cannot resume: no {path} (no run was started in {out_dir})")
+    saved = DQNConfig.from_dict(json.loads(path.read_text()))
+    changed = [f"{k}: {getattr(saved, k)!r} -> {getattr(config, k)!r}" for k in saved.to_dict()
+               if getattr(saved, k) != getattr(config, k) and k not in RESUMABLE_CHANGES]
+    if changed:
+        raise ValueError(f"cannot resume {out_dir} with a different config ({'; '.join(changed)}); "
+                         f"only {', '.join(RESUMABLE_CHANGES)} may change")
+    return saved
+
+
+def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool = False,
+              progress: bool = True) -> dict:
+    """Train (or with ``resume`` continue) a run in ``out_dir``; returns a summary of the run."""
+    out_dir = Path(out_dir)
+    config = config.resolved()
+    if resume:
+        _check_resumable(config, out_dir)
+        ckpt = latest_checkpoint(out_dir)
+    elif (out_dir / "config.json").exists() or list_checkpoints(out_dir):
+        raise FileExistsError(f"{out_dir} already holds a run: resume it (--resume) or choose another folder")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    for stale in (out_dir / "checkpoints").glob(".tmp-*"):
+        shutil.rmtree(stale, ignore_errors=True)  # left by a killed run
+    (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    started = time.perf_counter()
+    env = make_env(config, faces)
+    try:
+        model = make_model(config, env)
+        start_step = None
+        if resume:
+            start_step = load_checkpoint(model, ckpt)["num_timesteps"]
+        run = Run(config, faces, out_dir, start_step, progress)
+        try:
+            remaining = max(config.total_steps - model.num_timesteps, 0)
+            model.learn(total_timesteps=remaining, callback=TrainingCallback(run, progress),
+                        reset_num_timesteps=not resume)
+        finally:
+            run.close()
+        best = run.best_row()
+        steps_done = model.num_timesteps - (start_step or 0)
+        return {"out_dir": str(out_dir), "steps": model.num_timesteps, "episodes": model._episode_num,
+                "updates": model._n_updates, "epsilon": model.exploration_rate,
+                "table3": run.table3.rows(), "checkpoint": str(latest_checkpoint(out_dir)),
+                "best": None if best is None else {"step": int(best["step"]), "train_reward": best["train_reward"],
+                                                   "path": str(out_dir / "best.safetensors")},
+                "seconds": time.perf_counter() - started,
+                "steps_per_s": steps_done / max(time.perf_counter() - started, 1e-9),
+                "config": config.to_dict()}
+    finally:
+        env.close()
+        torch.set_num_threads(threads)
