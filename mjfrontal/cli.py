@@ -63,6 +63,18 @@ def _synth_hpid(args: argparse.Namespace) -> int:
     return 0
 
 
+def _export_onnx(args: argparse.Namespace) -> int:
+    from .agents import make_agent
+    from .agents.policies import QNetworkAgent
+    from .deploy import export_onnx
+
+    agent = make_agent(args.agent)
+    if not isinstance(agent, QNetworkAgent):
+        raise ValueError(f"--agent {args.agent!r} is not a Q-network agent (expected keras:PATH or a DQN .safetensors)")
+    print(f"wrote {export_onnx(agent, args.out)}: input obs (1, 64, 64, 3) uint8 RGB, output q_values (1, 5)")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjfrontal", description=__doc__.strip() + " Frontal-view drone "
                                      "shooting: simulator, agents and the paper's benchmark.")
@@ -94,6 +106,14 @@ def build_parser() -> argparse.ArgumentParser:
                         description=TRAIN_DESCRIPTION)
     add_train_arguments(tr)
     tr.set_defaults(func=train)
+
+    ex = sub.add_parser("export-onnx", help="export a Q-network agent to ONNX for on-drone inference",
+                        description="Write the agent's Q-network with its input preprocessing as one ONNX graph: "
+                                    "raw (1, 64, 64, 3) uint8 RGB frames in, 5 Q-values out. Run it with "
+                                    "onnxruntime (the deploy extra), or evaluate it with --agent FILE.onnx.")
+    ex.add_argument("--agent", required=True, metavar="SPEC", help="keras:PATH or PATH.safetensors (a DQN)")
+    ex.add_argument("--out", required=True, metavar="FILE.onnx")
+    ex.set_defaults(func=_export_onnx)
 
     sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",
                         description="Render procedural 3D heads into the exact Pointing'04 layout (384x288 JPEGs "

@@ -72,7 +72,7 @@ def keras_agent(path: str) -> QNetworkAgent:
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     """An agent from a CLI spec: ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
     a ``.safetensors`` file we trained (a DQN from training/train_dqn.py or a pose regressor from
-    training/train_pose_regressor.py; its metadata says which)."""
+    training/train_pose_regressor.py; its metadata says which), or an exported ``.onnx`` Q-network."""
     if spec == "stay":
         return StayAgent()
     if spec == "oracle":
@@ -89,4 +89,9 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
         if kind == POSE_FORMAT:
             return PoseControllerAgent(load_pose_net(spec), name=f"pose regressor:{Path(spec).name}")
         raise ValueError(f"{spec}: unknown weights format {kind!r} (expected {QNET_FORMAT!r} or {POSE_FORMAT!r})")
-    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle', 'keras:PATH' or PATH.safetensors")
+    if spec.endswith(".onnx"):
+        from ..deploy import OnnxAgent
+
+        return OnnxAgent(spec)
+    raise ValueError(f"unknown agent {spec!r}: expected 'stay', 'oracle', 'keras:PATH', PATH.safetensors or "
+                     "PATH.onnx")

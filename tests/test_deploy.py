@@ -1,0 +1,39 @@
+"""On-drone deployment: the ONNX export runs in onnxruntime with torch's outputs and the same decisions."""
+import numpy as np
+import pytest
+
+from mjfrontal.agents import keras_agent, make_agent
+from mjfrontal.cli import main
+from mjfrontal.deploy import OnnxAgent, export_onnx
+from mjfrontal.evaluation import evaluate
+
+
+@pytest.fixture(scope="module")
+def exported(reference_model, tmp_path_factory):
+    agent = keras_agent(str(reference_model))
+    return agent, export_onnx(agent, tmp_path_factory.mktemp("onnx") / "final.onnx")
+
+
+def test_outputs_equal_torch(exported, faces):
+    agent, path = exported
+    onnx = OnnxAgent(path)
+    crops = np.asarray(faces.grid[::3].reshape(-1, 64, 64, 3))
+    worst = max(np.abs(onnx.q_values(x) - agent.q_values(x)).max() for x in crops)
+    assert worst < 1e-5, worst
+
+
+def test_onnx_agent_reproduces_table_ii(exported, faces):
+    _, path = exported
+    train, test = evaluate(make_agent(str(path)), faces=faces, backend="lookup", progress=False)
+    assert (round(train.mean_reward, 2), train.mean_abs_tilt, train.mean_abs_pan) == (15.63, 1.26, 4.38)
+    assert (round(test.mean_reward, 2), test.mean_abs_tilt, test.mean_abs_pan) == (7.40, 12.12, 11.34)
+
+
+def test_cli_export_and_bad_files(reference_model, tmp_path, capsys):
+    assert main(["export-onnx", "--agent", f"keras:{reference_model}", "--out", str(tmp_path / "q.onnx")]) == 0
+    assert (tmp_path / "q.onnx").stat().st_size > 100_000 and not list(tmp_path.glob(".*.tmp"))
+    assert main(["export-onnx", "--agent", "stay", "--out", str(tmp_path / "s.onnx")]) == 2
+    assert "not a Q-network agent" in capsys.readouterr().err
+    (tmp_path / "junk.onnx").write_bytes(b"junk")
+    with pytest.raises(ValueError, match="junk.onnx: not a loadable ONNX model"):
+        OnnxAgent(tmp_path / "junk.onnx")
