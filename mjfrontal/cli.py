@@ -75,6 +75,28 @@ def _export_onnx(args: argparse.Namespace) -> int:
     return 0
 
 
+def _video(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from .agents import make_agent
+    from .data import PANS, TILTS, load_faces
+    from .envs import FrontalShotEnv
+    from .evaluation.video import record_rollout
+
+    if args.backend != "mujoco":
+        raise ValueError("videos show the flown scene: --backend must be mujoco")
+    agent = make_agent(args.agent)
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
+    env = FrontalShotEnv(faces=faces, split=args.split, backend="mujoco", reward=args.reward,
+                         max_episode_steps=args.steps)
+    rs = np.random.RandomState(args.seed)  # starts drawn as the protocol draws them
+    starts = [{"series": env.series_pool[rs.randint(len(env.series_pool))], "tilt": TILTS[rs.randint(len(TILTS))],
+               "pan": PANS[rs.randint(len(PANS))]} for _ in range(args.episodes)]
+    print(f"wrote {record_rollout(agent, env, args.out, starts, fps=args.fps)}")
+    env.close()
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mjfrontal", description=__doc__.strip() + " Frontal-view drone "
                                      "shooting: simulator, agents and the paper's benchmark.")
@@ -114,6 +136,20 @@ def build_parser() -> argparse.ArgumentParser:
     ex.add_argument("--agent", required=True, metavar="SPEC", help="keras:PATH or PATH.safetensors (a DQN)")
     ex.add_argument("--out", required=True, metavar="FILE.onnx")
     ex.set_defaults(func=_export_onnx)
+
+    vi = sub.add_parser("video", help="record an agent's rollouts in the flown scene as an MP4",
+                        description="Fly the agent greedily from protocol-drawn starts in the MuJoCo scene and "
+                                    "write an MP4 rendered through dm_control: the drone camera beside a "
+                                    "third-person view, pose, action and return written on each frame.")
+    vi.add_argument("--agent", required=True, metavar="SPEC", help="as for evaluate")
+    vi.add_argument("--out", default="rollout.mp4", metavar="FILE.mp4")
+    vi.add_argument("--episodes", type=int, default=3)
+    vi.add_argument("--steps", type=int, default=20, help="actions per episode")
+    vi.add_argument("--split", choices=("train", "test", "all"), default="test")
+    vi.add_argument("--seed", type=int, default=0)
+    vi.add_argument("--fps", type=int, default=8)
+    _add_data_args(vi)
+    vi.set_defaults(func=_video)
 
     sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",
                         description="Render procedural 3D heads into the exact Pointing'04 layout (384x288 JPEGs "

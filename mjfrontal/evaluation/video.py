@@ -1,0 +1,98 @@
+"""Viewer-free rollout videos: an agent flying the MuJoCo scene, rendered through dm_control, written to MP4.
+
+Each frame is the drone camera beside a third-person view, the pose and the chosen action written on it, one
+frame per decision (held ``hold`` frames so a 20-action episode lasts a few seconds).
+"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import cv2
+import imageio.v2 as imageio
+import numpy as np
+from dm_control import mujoco as dm_mujoco
+from dm_control.mujoco import wrapper
+from tqdm.auto import tqdm
+
+from ..envs.base import FrontalShotBase
+
+HEIGHT, DRONE_W, THIRD_W = 320, 320, 480  # multiples of 16, as H.264 wants
+_GEOM = int(wrapper.mjbindings.enums.mjtObj.mjOBJ_GEOM)
+
+
+class SceneCamera:
+    """Renders the flown env's scene with dm_control's Physics, sharing the env's compiled model."""
+
+    def __init__(self, env: FrontalShotBase):
+        if env.backend_name != "mujoco":
+            raise ValueError("videos need the flown scene: make the env with backend='mujoco'")
+        self.backend = env.backend
+        model = self.backend.scene.model
+        vis = model.vis.global_
+        vis.offwidth, vis.offheight = max(vis.offwidth, DRONE_W, THIRD_W), max(vis.offheight, HEIGHT)
+        self.physics = dm_mujoco.Physics.from_model(wrapper.MjModel(model))
+        self.drone_view = wrapper.MjvOption()  # what the drone camera films: the face, not the drone's own nose
+        self.drone_view.geomgroup[:] = 0
+        self.drone_view.geomgroup[1] = 1
+
+    def frame(self) -> np.ndarray:
+        b, data = self.backend, self.backend.data
+        b.renderer.frame_billboard(data)  # the billboard faces the drone camera, shows the current face
+        self.physics.data.qpos[:], self.physics.data.qvel[:] = data.qpos, data.qvel
+        self.physics.forward()
+        bb = b.scene.billboard_geom
+
+        def face_the_camera(physics, scene):  # forward() put the billboard back in its body frame
+            for i in range(scene.ngeom):
+                g = scene.geoms[i]
+                if g.objtype == _GEOM and g.objid == bb:
+                    g.pos[:], g.mat[:] = data.geom_xpos[bb], data.geom_xmat[bb].reshape(3, 3)
+
+        # The env's own renderer made its GL context current since; dm_control believes its context still is
+        # (it caches that per thread) and would draw into the wrong one: make it current for real.
+        gl = self.physics.contexts.gl
+        with gl.make_current() as ctx:
+            ctx.call(gl._platform_make_current)
+        drone = self.physics.render(HEIGHT, DRONE_W, camera_id="gimbal", scene_option=self.drone_view,
+                                    scene_callback=face_the_camera)
+        third = self.physics.render(HEIGHT, THIRD_W, camera_id="third_person", scene_callback=face_the_camera)
+        return np.concatenate([drone, third], axis=1)
+
+
+def _caption(frame: np.ndarray, lines: list[str]) -> np.ndarray:
+    frame = np.ascontiguousarray(frame)
+    for row, text in enumerate(lines):
+        org = (10, 26 + 24 * row)
+        cv2.putText(frame, text, (org[0] + 1, org[1] + 1), cv2.FONT_HERSHEY_SIMPLEX, 0.6, (0, 0, 0), 1, cv2.LINE_AA)
+        cv2.putText(frame, text, org, cv2.FONT_HERSHEY_SIMPLEX, 0.6, (255, 255, 0), 1, cv2.LINE_AA)
+    return frame
+
+
+def record_rollout(agent, env: FrontalShotBase, out: str | os.PathLike, starts: list[dict], fps: int = 8,
+                   hold: int = 4, progress: bool = True) -> Path:
+    """Run ``agent`` greedily from each start (reset options) for the env's episode length; write an MP4."""
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.partial.mp4")
+    camera = SceneCamera(env)
+    try:
+        with imageio.get_writer(tmp, fps=fps, codec="libx264", quality=7, macro_block_size=16) as writer:
+            for episode, options in enumerate(tqdm(starts, desc="video", unit="ep", disable=not progress)):
+                obs, info = env.reset(options=options)
+                action, total, truncated = "start", 0.0, False
+                while True:
+                    caption = [f"{agent.name}  episode {episode + 1}", f"tilt {info['tilt']:+.0f}  pan {info['pan']:+.0f}"
+                               f"  action: {action}", f"return {total:+.2f}"]
+                    frame = _caption(camera.frame(), caption)
+                    for _ in range(hold):
+                        writer.append_data(frame)
+                    if truncated:
+                        break
+                    a = agent.act(obs, info)
+                    obs, reward, _, truncated, info = env.step(a)
+                    action, total = env.last_action, total + reward
+        os.replace(tmp, out)
+    finally:
+        tmp.unlink(missing_ok=True)
+    return out

@@ -1,0 +1,24 @@
+"""Rollout videos: a real MP4 whose frames show the drone camera and the scene, rendered through dm_control."""
+import cv2
+import imageio.v2 as imageio
+import numpy as np
+
+from mjfrontal.agents import OracleAgent
+from mjfrontal.envs import FrontalShotEnv
+from mjfrontal.evaluation.video import DRONE_W, HEIGHT, THIRD_W, record_rollout
+
+
+def test_rollout_mp4(faces, tmp_path):
+    env = FrontalShotEnv(faces=faces, backend="mujoco", max_episode_steps=3)
+    out = record_rollout(OracleAgent(), env, tmp_path / "roll.mp4", [{"series": 21, "tilt": 15, "pan": -30}],
+                         hold=2, progress=False)
+    last_obs = env.backend.observation()
+    env.close()
+    reader = imageio.get_reader(out)
+    frames = [f for f in reader]
+    assert len(frames) == (3 + 1) * 2 and frames[0].shape == (HEIGHT, DRONE_W + THIRD_W, 3)
+    # the drone panel of the last frame is the agent's view, larger (below the caption)
+    drone = cv2.resize(frames[-1][:, :DRONE_W], (64, 64), interpolation=cv2.INTER_AREA)
+    assert np.abs(drone[24:].astype(int) - last_obs[24:]).mean() < 12
+    assert np.abs(frames[0].astype(int) - frames[-1]).mean() > 2  # the drone moved: the frames differ
+    assert not list(tmp_path.glob(".*partial*"))
