@@ -80,8 +80,9 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     if spec.startswith("keras:"):
         return keras_agent(spec.removeprefix("keras:"))
     if spec.endswith(".safetensors"):
-        from ..training.weights import FORMAT as QNET_FORMAT, load_qnet, read_metadata
+        from ..training.weights import FORMAT as QNET_FORMAT, load_qnet
         from .pose import FORMAT as POSE_FORMAT, PoseControllerAgent, load_pose_net
+        from .weights import read_metadata
 
         kind = read_metadata(spec).get("format")
         if kind == QNET_FORMAT:

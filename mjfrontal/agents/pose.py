@@ -8,14 +8,14 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, safe_open, save_file
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS, FaceSet
 from .network import TableINet
+from .weights import load_table_i, save_table_i
 
 FORMAT = "mjfrontal-pose-v1"
+INPUT = "rgb-centred"  # (N, 3, 64, 64) float: RGB / 255 - 0.5, channels first
 SCALE = torch.tensor([60.0, 90.0])  # the network predicts (tilt / 60, pan / 90)
 
 
@@ -108,26 +108,8 @@ class PoseControllerAgent:
 
 
 def save_pose_net(net: TableINet, path: str | os.PathLike, **metadata) -> Path:
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp")
-    save_file({k: v.contiguous() for k, v in net.state_dict().items()}, str(tmp),
-              metadata={"format": FORMAT, **{k: str(v) for k, v in metadata.items()}})
-    os.replace(tmp, path)
-    return path
+    return save_table_i(net, path, FORMAT, INPUT, **metadata)
 
 
 def load_pose_net(path: str | os.PathLike) -> TableINet:
-    path = Path(path)
-    try:
-        with safe_open(str(path), "pt") as f:
-            meta = dict(f.metadata() or {})
-        state = load_file(str(path))
-    except (SafetensorError, OSError) as exc:
-        raise ValueError(f"{path}: not a readable safetensors file ({exc})") from None
-    if meta.get("format") != FORMAT:
-        raise ValueError(f"{path}: not a mjfrontal pose regressor (format {meta.get('format')!r}, "
-                         f"expected {FORMAT!r})")
-    net = TableINet(n_outputs=2)
-    net.load_state_dict(state)
-    return net.eval()
+    return load_table_i(path, FORMAT, INPUT, n_outputs=2, what="mjfrontal pose regressor")
