@@ -1,0 +1,41 @@
+"""The paper's figures for a DQN run: learning curves (Fig. 2) and control sequences on train and test persons
+(Figs. 3 and 4), as PNGs in the run folder.
+
+    python training/make_figures.py runs/dqn-default-hpid --hpid ../shared/hpid
+"""
+import argparse
+from pathlib import Path
+
+import numpy as np
+
+from mjfrontal.agents import make_agent
+from mjfrontal.data import PANS, TILTS, load_faces
+from mjfrontal.envs import FrontalShotEnv
+from mjfrontal.evaluation.figures import control_sequences, learning_curves
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("run", help="the run folder (holds log.csv and best.safetensors)")
+    parser.add_argument("--agent", default=None, help="agent for the control sequences (default: the run's best)")
+    parser.add_argument("--dataset", choices=("hpid", "synthetic"), default=None)
+    parser.add_argument("--hpid", default=None)
+    parser.add_argument("--backend", choices=("mujoco", "lookup"), default="mujoco")
+    parser.add_argument("--rows", type=int, default=5)
+    parser.add_argument("--seed", type=int, default=0)
+    args = parser.parse_args()
+    run = Path(args.run)
+    print("wrote", learning_curves(run / "log.csv", run / "learning_curves.png"))
+    agent = make_agent(args.agent or str(run / "best.safetensors"))
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+    for split, name in (("train", "control_train.png"), ("test", "control_test.png")):
+        env = FrontalShotEnv(faces=faces, split=split, backend=args.backend)
+        rs = np.random.RandomState(args.seed)
+        starts = [{"series": env.series_pool[rs.randint(len(env.series_pool))], "tilt": TILTS[rs.randint(len(TILTS))],
+                   "pan": PANS[rs.randint(len(PANS))]} for _ in range(args.rows)]
+        print("wrote", control_sequences(agent, env, starts, run / name))
+        env.close()
+
+
+if __name__ == "__main__":
+    main()
