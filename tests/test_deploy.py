@@ -7,6 +7,8 @@ from mjfrontal.cli import main
 from mjfrontal.deploy import OnnxAgent, export_onnx
 from mjfrontal.evaluation import evaluate
 
+pytestmark = pytest.mark.usefixtures("one_thread")  # batch-1 inference: one thread is fastest
+
 
 @pytest.fixture(scope="module")
 def exported(reference_model, tmp_path_factory):

@@ -6,6 +6,8 @@ from mjfrontal.agents import make_agent
 from mjfrontal.agents.pose import PoseConfig, load_pose_net, pose_errors, predict, save_pose_net, train_pose_regressor
 from mjfrontal.evaluation import evaluate
 
+pytestmark = pytest.mark.usefixtures("one_thread")  # batch-1 inference: one thread is fastest
+
 
 @pytest.fixture(scope="module")
 def small_net(faces):

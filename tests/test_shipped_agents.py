@@ -1,8 +1,12 @@
 """The agents shipped in models/ load and keep the numbers the README reports."""
 from pathlib import Path
 
+import pytest
+
 from mjfrontal.agents import make_agent
 from mjfrontal.evaluation import evaluate
+
+pytestmark = pytest.mark.usefixtures("one_thread")  # batch-1 inference: one thread is fastest
 
 MODELS = Path(__file__).resolve().parents[1] / "models"
 

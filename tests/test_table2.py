@@ -10,6 +10,8 @@ from mjfrontal.agents import OracleAgent, StayAgent, keras_agent, load_keras_wei
 from mjfrontal.evaluation import evaluate
 from mjfrontal.evaluation.reference_replay import replay_evaluate
 
+pytestmark = pytest.mark.usefixtures("one_thread")  # batch-1 inference: one thread is fastest
+
 # Table II of the paper (mean reward, mean |tilt|, mean |pan|); Stay has no reward in the paper.
 PAPER = {("drl", "train"): (15.63, 1.26, 4.38), ("drl", "test"): (7.40, 12.12, 11.34),
          ("stay", "train"): (None, 29.94, 48.24), ("stay", "test"): (None, 29.37, 48.93)}

@@ -121,11 +121,12 @@ PAPER = DQNConfig(
     max_grad_norm=None, gamma=0.95, bn_momentum=0.01, exploration_initial_eps=1.0, exploration_final_eps=0.1,
     exploration_steps=900_000, eval_every=100_000, eval_episodes=500, seed=1)
 
-# A first run on a CPU laptop (~30 min here at ~12 ms a step): a replay pool 20x the paper's (0.25 GB), a 5x
-# learning rate, exploration over half the run, time limits bootstrapped (the state does not show the
-# step count), evaluations every 25k steps. Untuned.
+# A first run on a CPU laptop (75k steps, ~15 min here at 87 steps/s): a replay pool 20x the paper's, a 5x
+# learning rate, exploration over the whole run, time limits bootstrapped (the state does not show the step
+# count), evaluations every 25k steps. On the HPID it passes the paper's test error by 25k steps and halves it
+# by 50k (models/dqn-default-hpid.safetensors).
 DEFAULT = DQNConfig(
-    preset="default", total_steps=150_000, buffer_size=10_000, batch_size=32, learning_starts=1_000,
+    preset="default", total_steps=75_000, buffer_size=10_000, batch_size=32, learning_starts=1_000,
     target_update_interval=1_000, bootstrap_on_truncation=True, learning_rate=2.5e-4, max_grad_norm=None,
     gamma=0.95, exploration_steps=75_000, exploration_final_eps=0.1, eval_every=25_000)
 
