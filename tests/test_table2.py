@@ -52,7 +52,9 @@ def test_oracle_is_the_limit(faces):
 def test_cli_prints_table_ii(hpid_path, reference_model, cache_dir, tmp_path):
     out = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "evaluate", "--agent", f"keras:{reference_model}",
                           "--hpid", str(hpid_path), "--cache-dir", str(cache_dir), "--json", str(tmp_path / "r.json")],
-                         capture_output=True, text=True, check=True).stdout
+                         capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr[-3000:]
+    out = out.stdout
     rows = {tuple(c.strip() for c in line.split("|")[1:3]): line for line in out.splitlines() if line.startswith("| ")}
     assert "| 15.63 | 1.26 | 4.38 |" in rows[("D-RL keras:final.model", "train")]
     assert "| 7.40 | 12.12 | 11.34 |" in rows[("D-RL keras:final.model", "test")]
