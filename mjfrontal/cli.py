@@ -76,11 +76,10 @@ def _export_onnx(args: argparse.Namespace) -> int:
 
 
 def _video(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from .agents import make_agent
-    from .data import PANS, TILTS, load_faces
+    from .data import load_faces
     from .envs import FrontalShotEnv
+    from .evaluation.protocol import start_options
     from .evaluation.video import record_rollout
 
     if args.backend != "mujoco":
@@ -89,9 +88,7 @@ def _video(args: argparse.Namespace) -> int:
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
     env = FrontalShotEnv(faces=faces, split=args.split, backend="mujoco", reward=args.reward,
                          max_episode_steps=args.steps)
-    rs = np.random.RandomState(args.seed)  # starts drawn as the protocol draws them
-    starts = [{"series": env.series_pool[rs.randint(len(env.series_pool))], "tilt": TILTS[rs.randint(len(TILTS))],
-               "pan": PANS[rs.randint(len(PANS))]} for _ in range(args.episodes)]
+    starts = start_options(env.series_pool, args.episodes, args.seed)  # drawn as the protocol draws them
     print(f"wrote {record_rollout(agent, env, args.out, starts, fps=args.fps)}")
     env.close()
     return 0

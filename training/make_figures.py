@@ -6,12 +6,11 @@
 import argparse
 from pathlib import Path
 
-import numpy as np
-
 from mjfrontal.agents import make_agent
-from mjfrontal.data import PANS, TILTS, load_faces
+from mjfrontal.data import load_faces
 from mjfrontal.envs import FrontalShotEnv
 from mjfrontal.evaluation.figures import control_sequences, learning_curves
+from mjfrontal.evaluation.protocol import start_options
 
 
 def main():
@@ -30,9 +29,7 @@ def main():
     faces = load_faces(hpid=args.hpid, dataset=args.dataset)
     for split, name in (("train", "control_train.png"), ("test", "control_test.png")):
         env = FrontalShotEnv(faces=faces, split=split, backend=args.backend)
-        rs = np.random.RandomState(args.seed)
-        starts = [{"series": env.series_pool[rs.randint(len(env.series_pool))], "tilt": TILTS[rs.randint(len(TILTS))],
-                   "pan": PANS[rs.randint(len(PANS))]} for _ in range(args.rows)]
+        starts = start_options(env.series_pool, args.rows, args.seed)
         print("wrote", control_sequences(agent, env, starts, run / name))
         env.close()
 

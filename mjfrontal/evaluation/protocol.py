@@ -38,14 +38,19 @@ def protocol_starts(series_pool: tuple[int, ...], episodes: int, seed: int) -> l
             for _ in range(episodes)]
 
 
+def start_options(series_pool: tuple[int, ...], episodes: int, seed: int) -> list[dict]:
+    """The protocol's starts as ``reset`` options (degrees)."""
+    return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]} for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
+
+
 def evaluate_split(agent, env: FrontalShotEnv, split: str, episodes: int = PAPER_EPISODES,
                    seed: int = PAPER_SEED, progress: bool = True) -> SplitResult:
     """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length."""
     rewards, final, start = [], [], []
     target = np.asarray(env.target)
-    for series, ti, pi in tqdm(protocol_starts(env.series_pool, episodes, seed), desc=f"{agent.name} {split}",
-                               unit="ep", disable=not progress, leave=False):
-        obs, info = env.reset(options={"series": series, "tilt": TILTS[ti], "pan": PANS[pi]})
+    for options in tqdm(start_options(env.series_pool, episodes, seed), desc=f"{agent.name} {split}", unit="ep",
+                        disable=not progress, leave=False):
+        obs, info = env.reset(options=options)
         start.append((info["tilt"], info["pan"]))
         total, truncated = 0.0, False
         while not truncated:
