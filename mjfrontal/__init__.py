@@ -5,8 +5,11 @@ EAIS 2018, on a MuJoCo-flown quadrotor. Importing the package registers the ``mj
 """
 import os
 
-# MuJoCo picks its OpenGL platform when it is first imported: default to headless EGL before anything does.
+# MuJoCo picks its OpenGL platform when it is first imported: default to headless EGL before anything does,
+# and Mesa's software rasteriser to drawing on the calling thread (for 64 x 64 frames its worker threads cost
+# more than they save: 0.07 ms a frame instead of 0.2 ms on 2 cores). Every submodule import runs this first.
 os.environ.setdefault("MUJOCO_GL", "egl")
+os.environ.setdefault("LP_NUM_THREADS", "0")
 
 from . import envs  # noqa: E402,F401  (registers the env ids)
 

@@ -4,16 +4,11 @@
 ``Studio`` renders HPID-like frames and face boxes, ``export_hpid`` writes a whole HPID-layout folder that
 ``load_hpid`` reads, and ``contact_sheet`` draws a few for a look.
 """
-import os
-
-os.environ.setdefault("MUJOCO_GL", "egl")  # before mujoco is first imported
-os.environ.setdefault("LP_NUM_THREADS", "0")
-
-from .contact_sheet import contact_sheet  # noqa: E402
-from .export import export_hpid, person_subject  # noqa: E402
-from .head import BEARDS, HAIR_STYLES, HeadParams, series_variant, subject  # noqa: E402
-from .mjcf import FacePoints, add_head  # noqa: E402
-from .studio import Studio, camera_pose  # noqa: E402
+from .contact_sheet import contact_sheet
+from .export import export_hpid, person_subject
+from .head import BEARDS, HAIR_STYLES, HeadParams, series_variant, subject
+from .mjcf import FacePoints, add_head
+from .studio import Studio, camera_pose
 
 __all__ = ["BEARDS", "HAIR_STYLES", "FacePoints", "HeadParams", "Studio", "add_head", "camera_pose",
            "contact_sheet", "export_hpid", "person_subject", "series_variant", "subject"]
