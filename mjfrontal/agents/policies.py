@@ -9,6 +9,7 @@ import torch
 
 from ..data import PANS, TILTS
 from ..envs.frontal_shot import ACTIONS
+from ..envs.motion import relative_pose
 from ..envs.reward import frontal_error
 from .keras_import import load_keras_weights
 from .network import keras_preprocess
@@ -30,7 +31,8 @@ class StayAgent:
 
 
 class OracleAgent:
-    """Reads the true pose and takes the move that lowers the error most: the shortest path, the limit."""
+    """Reads the true pose and takes the move that lowers the error most: the shortest path, the limit.
+    With a moving head it judges the moves against the head's pose now (its next turn is unknown)."""
 
     name = "oracle"
 
@@ -38,12 +40,13 @@ class OracleAgent:
         self.target = target
 
     def act(self, obs: np.ndarray, info: dict) -> int:
-        ti, pi = TILTS.index(int(info["tilt"])), PANS.index(int(info["pan"]))
+        ti, pi = TILTS.index(int(info["drone_tilt"])), PANS.index(int(info["drone_pan"]))
+        head = info["head_tilt"], info["head_pan"]
         best, best_error = 0, frontal_error(info["tilt"], info["pan"], self.target)
         for action, (_, d_tilt, d_pan) in enumerate(ACTIONS):
             t = TILTS[min(max(ti + d_tilt, 0), len(TILTS) - 1)]
             p = PANS[min(max(pi + d_pan, 0), len(PANS) - 1)]
-            error = frontal_error(t, p, self.target)
+            error = frontal_error(*relative_pose(t, p, *head), self.target)
             if error < best_error:
                 best, best_error = action, error
         return best
@@ -70,7 +73,8 @@ def keras_agent(path: str) -> QNetworkAgent:
 
 
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
-    """An agent from a CLI spec: ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
+    """An agent from a CLI spec (``target``: the shot it aims at, for the agents that take one: the oracle and
+    the pose-regressor controller): ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
     a ``.safetensors`` file we trained (a DQN from training/train_dqn.py or a pose regressor from
     training/train_pose_regressor.py; its metadata says which), or an exported ``.onnx`` Q-network."""
     if spec == "stay":
@@ -88,7 +92,7 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
         if kind == QNET_FORMAT:
             return load_qnet(spec)
         if kind == POSE_FORMAT:
-            return PoseControllerAgent(load_pose_net(spec), name=f"pose regressor:{Path(spec).name}")
+            return PoseControllerAgent(load_pose_net(spec), name=f"pose regressor:{Path(spec).name}", target=target)
         raise ValueError(f"{spec}: unknown weights format {kind!r} (expected {QNET_FORMAT!r} or {POSE_FORMAT!r})")
     if spec.endswith(".onnx"):
         from ..deploy import OnnxAgent

@@ -92,14 +92,17 @@ def pose_errors(net: TableINet, faces: FaceSet, series: tuple[int, ...]) -> tupl
 
 
 class PoseControllerAgent:
-    """Moves towards frontal from the regressor's estimate: the larger normalised error first, stay inside
-    half a grid step (7.5 degrees)."""
+    """Moves towards the target shot (frontal by default) from the regressor's pose estimate: the larger
+    normalised error first, stay inside half a grid step (7.5 degrees). Any target works without retraining:
+    the agent is conditioned on it."""
 
-    def __init__(self, net: TableINet, name: str = "pose regressor", deadband: float = 7.5):
+    def __init__(self, net: TableINet, name: str = "pose regressor", deadband: float = 7.5,
+                 target: tuple[float, float] = (0.0, 0.0)):
         self.net, self.name, self.deadband = net.eval(), name, deadband
+        self.target = (float(target[0]), float(target[1]))
 
     def act(self, obs: np.ndarray, info: dict) -> int:
-        tilt, pan = predict(self.net, obs[None])[0]
+        tilt, pan = predict(self.net, obs[None])[0] - np.asarray(self.target)
         if max(abs(tilt), abs(pan)) <= self.deadband:
             return 0
         if abs(pan) / 90.0 >= abs(tilt) / 60.0 and abs(pan) > self.deadband:

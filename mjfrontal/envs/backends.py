@@ -11,12 +11,14 @@ import numpy as np
 
 from ..data.grid import PAN_INDEX, PAN_RANGE, TILT_INDEX, TILT_RANGE
 from ..data import PANS, TILTS, FaceSet
+from .motion import relative_pose
 
 
 class Backend(Protocol):
     def reset(self, series: int, tilt: float, pan: float) -> None: ...
     def move_to(self, tilt: float, pan: float) -> dict: ...
     def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict: ...
+    def set_head(self, tilt: float, pan: float) -> None: ...
     def pose(self) -> tuple[float, float]: ...
     def observation(self) -> np.ndarray: ...
     def view(self) -> np.ndarray: ...
@@ -30,23 +32,30 @@ def nearest_index(values: tuple[int, ...], x: float) -> int:
 
 
 class LookupBackend:
-    """Image replay: the observation at a pose is the face crop of the nearest grid pose."""
+    """Image replay: the observation at a pose is the face crop of the grid pose nearest to the pose seen
+    (the drone's pose relative to the head, when the head is turned)."""
 
     def __init__(self, faces: FaceSet):
         self.faces = faces
         self._series, self._tilt, self._pan = 0, 0.0, 0.0
+        self._head = (0.0, 0.0)
         self._ti, self._pi = 0, 0
 
     def reset(self, series: int, tilt: float, pan: float) -> None:
-        self._series = series
+        self._series, self._head = series, (0.0, 0.0)
         self.move_to(tilt, pan)
 
     def move_to(self, tilt: float, pan: float) -> dict:
         self._tilt, self._pan = tilt, pan
-        ti, pi = TILT_INDEX.get(tilt), PAN_INDEX.get(pan)  # grid poses: the fast path
-        self._ti = nearest_index(TILTS, tilt) if ti is None else ti
-        self._pi = nearest_index(PANS, pan) if pi is None else pi
+        seen_tilt, seen_pan = relative_pose(tilt, pan, *self._head)
+        ti, pi = TILT_INDEX.get(seen_tilt), PAN_INDEX.get(seen_pan)  # grid poses: the fast path
+        self._ti = nearest_index(TILTS, seen_tilt) if ti is None else ti
+        self._pi = nearest_index(PANS, seen_pan) if pi is None else pi
         return {}
+
+    def set_head(self, tilt: float, pan: float) -> None:
+        self._head = (float(tilt), float(pan))
+        self.move_to(self._tilt, self._pan)
 
     def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict:
         tilt = min(max(self._tilt + tilt_rate * duration, TILT_RANGE[0]), TILT_RANGE[1])

@@ -10,6 +10,7 @@ from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
 from .backends import BACKENDS, Backend, make_backend
+from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error
 
 SPLITS = ("train", "test", "all")
@@ -31,6 +32,11 @@ class FrontalShotBase(gym.Env):
         reward: "reference" (the authors' code, default) or "paper" (Eq. 8 as written).
         target: the desired (tilt, pan) of the shot; (0, 0) is frontal.
         max_episode_steps: episodes are truncated after this many actions (50 in training, 20 in evaluation).
+        head_motion: None (a still head, the paper's task), "turn" or "random_walk": the head turns during
+            the episode (see :class:`~mjfrontal.envs.motion.HeadMotion`) by ``head_speed`` degrees per step
+            within ``head_limits`` = (tilt, pan) degrees. tilt/pan in ``info`` (and the error and reward) are
+            then the pose relative to the turned head; drone_tilt/drone_pan are the drone's orbit pose and
+            head_tilt/head_pan the head's.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -39,7 +45,9 @@ class FrontalShotBase(gym.Env):
                  dataset: str | None = None, split: str = "train",
                  series: tuple[int, ...] | None = None, train_persons: int | None = None,
                  backend: str = "mujoco", reward: str = "reference", target: tuple[float, float] = (0.0, 0.0),
-                 max_episode_steps: int = 50, render_mode: str | None = None, cache_dir: str | None = None):
+                 max_episode_steps: int = 50, render_mode: str | None = None, cache_dir: str | None = None,
+                 head_motion: str | None = None, head_speed: float = 5.0,
+                 head_limits: tuple[float, float] = (20.0, 45.0)):
         if backend not in BACKENDS:
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if render_mode not in (None, "rgb_array"):
@@ -53,9 +61,11 @@ class FrontalShotBase(gym.Env):
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
         self.backend_name = backend
+        self.motion = None if head_motion is None else HeadMotion(head_motion, head_speed, *head_limits)
         self.backend: Backend = make_backend(backend, self.faces)
         self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
         self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
+        self.drone_tilt, self.drone_pan, self.head_tilt, self.head_pan = 0.0, 0.0, 0.0, 0.0
         self.last_action = "none"
 
     def _series_pool(self, split: str, series, train_persons) -> tuple[int, ...]:
@@ -85,17 +95,33 @@ class FrontalShotBase(gym.Env):
         return options, self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
 
     def _start(self, series: int, tilt: float, pan: float) -> tuple[np.ndarray, dict]:
+        """Start at the drone's orbit pose (tilt, pan), the head still or at its motion's start."""
         if not 0 <= series < self.faces.n_series:
             raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")
-        self.series, self.tilt, self.pan, self.steps = int(series), float(tilt), float(pan), 0
-        self.last_action = "none"
-        self.backend.reset(self.series, self.tilt, self.pan)
+        self.series, self.steps, self.last_action = int(series), 0, "none"
+        self.backend.reset(self.series, float(tilt), float(pan))
+        self.head_tilt, self.head_pan = (0.0, 0.0) if self.motion is None else self.motion.reset(self.np_random)
+        self.backend.set_head(self.head_tilt, self.head_pan)
+        self._arrive(tilt, pan)
         self.reward_fn.reset(self.error(self.tilt, self.pan))
         return self.backend.observation(), self._info()
 
+    def _turn_head(self) -> None:
+        """The head's move of this step (before the drone's): nothing for a still head."""
+        if self.motion is not None:
+            self.head_tilt, self.head_pan = self.motion.step(self.np_random)
+            self.backend.set_head(self.head_tilt, self.head_pan)
+
+    def _arrive(self, tilt: float, pan: float) -> None:
+        """The drone is at orbit pose (tilt, pan): set it and the pose relative to the head."""
+        self.drone_tilt, self.drone_pan = tilt, pan
+        self.tilt, self.pan = relative_pose(tilt, pan, self.head_tilt, self.head_pan)
+
     def _info(self, flight: dict | None = None) -> dict:
         info = {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
-                "series": self.series, "subject": person_of(self.series)}
+                "series": self.series, "subject": person_of(self.series),
+                "drone_tilt": self.drone_tilt, "drone_pan": self.drone_pan,
+                "head_tilt": self.head_tilt, "head_pan": self.head_pan}
         if flight:
             info["flight"] = flight
         return info

@@ -44,8 +44,9 @@ class FrontalShotContinuousEnv(FrontalShotBase):
         if action.shape != (2,) or not np.all(np.isfinite(action)):
             raise ValueError(f"action must be 2 finite numbers (tilt rate, pan rate) in [-1, 1], got {action}")
         tilt_rate, pan_rate = np.clip(action, -1.0, 1.0) * self.rate_max
+        self._turn_head()
         flight = self.backend.fly_rates(float(tilt_rate), float(pan_rate), self.decision_period)
-        self.tilt, self.pan = self.backend.pose()
+        self._arrive(*self.backend.pose())
         self.last_action = f"rates {tilt_rate:+.0f}/{pan_rate:+.0f} deg/s"
         self.steps += 1
         reward = self.reward_fn(self.error(self.tilt, self.pan))

@@ -15,7 +15,8 @@ ACTIONS = (("stay", 0, 0), ("up", -1, 0), ("down", 1, 0), ("left", 0, -1), ("rig
 class FrontalShotEnv(FrontalShotBase):
     """Discrete(5): 0 stay, 1 up (tilt index -1), 2 down (+1), 3 left (pan index -1), 4 right (+1).
 
-    A move past a grid end leaves the pose unchanged. Episodes are truncated, never terminated.
+    The moves step the drone's orbit pose on the grid; with a moving head (``head_motion``) the pose relative
+    to the head, which the task scores, leaves the grid. A move past a grid end leaves the pose unchanged. Episodes are truncated, never terminated.
     ``reset(options={"series": i, "tilt": t, "pan": p})`` sets the start (grid degrees); any key left out
     is drawn from the env's seeded generator.
     """
@@ -39,9 +40,10 @@ class FrontalShotEnv(FrontalShotBase):
         name, d_tilt, d_pan = ACTIONS[int(action)]
         ti = min(max(self.tilt_index + d_tilt, 0), len(TILTS) - 1)
         pi = min(max(self.pan_index + d_pan, 0), len(PANS) - 1)
+        self._turn_head()
         flight = self.backend.move_to(TILTS[ti], PANS[pi])
         self.tilt_index, self.pan_index = ti, pi
-        self.tilt, self.pan = float(TILTS[ti]), float(PANS[pi])
+        self._arrive(TILTS[ti], PANS[pi])
         self.last_action, self.steps = name, self.steps + 1
         error = self.error(self.tilt, self.pan)
         reward = self.reward_fn(error)

@@ -3,6 +3,12 @@
 Starts come from ``numpy.random.RandomState(seed)``, drawn per episode in the authors' order: the series
 (uniform over the split), then the tilt index, then the pan index. The score is the mean episode reward and
 the mean absolute tilt and pan error after the last action.
+
+The same protocol scores the continuous env (the same grid starts, ``continuous=True``) and a moving head
+(``head_motion=...``), and two measures of how steady the shot is near frontal (the paper names the
+agent's oscillations there as a weakness), counted per episode over both axes while the error is within
+``NEAR`` degrees: ``sign_changes`` of the error (overshooting the target) and ``reversals`` of its change
+(back-and-forth moves, which also catch a discrete agent hopping between frontal and one step off).
 """
 from __future__ import annotations
 
@@ -12,8 +18,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS
+from ..envs.continuous import FrontalShotContinuousEnv
 from ..envs.frontal_shot import FrontalShotEnv
 
+NEAR = 15.0  # degrees: one grid step of pan
 PAPER_SEED = 12345
 PAPER_EPISODES = 500
 PAPER_STEPS = 20
@@ -29,6 +37,8 @@ class SplitResult:
     mean_abs_pan: float
     start_abs_tilt: float
     start_abs_pan: float
+    sign_changes: float = float("nan")
+    reversals: float = float("nan")
 
 
 def protocol_starts(series_pool: tuple[int, ...], episodes: int, seed: int) -> list[tuple[int, int, int]]:
@@ -43,34 +53,52 @@ def start_options(series_pool: tuple[int, ...], episodes: int, seed: int) -> lis
     return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]} for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
 
 
-def evaluate_split(agent, env: FrontalShotEnv, split: str, episodes: int = PAPER_EPISODES,
-                   seed: int = PAPER_SEED, progress: bool = True) -> SplitResult:
-    """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length."""
-    rewards, final, start = [], [], []
+def run_episodes(agent, env, starts: list[dict], progress: bool = True,
+                 desc: str = "") -> tuple[np.ndarray, np.ndarray]:
+    """Greedy episodes from the given reset options: the signed (tilt, pan) error against the env's target
+    at each step, start included, (episodes, steps + 1, 2), and each episode's total reward."""
     target = np.asarray(env.target)
-    for options in tqdm(start_options(env.series_pool, episodes, seed), desc=f"{agent.name} {split}", unit="ep",
-                        disable=not progress, leave=False):
+    errors, rewards = [], []
+    for options in tqdm(starts, desc=desc or agent.name, unit="ep", disable=not progress, leave=False):
         obs, info = env.reset(options=options)
-        start.append((info["tilt"], info["pan"]))
-        total, truncated = 0.0, False
+        poses, total, truncated = [(info["tilt"], info["pan"])], 0.0, False
         while not truncated:
             obs, reward, _, truncated, info = env.step(agent.act(obs, info))
             total += reward
+            poses.append((info["tilt"], info["pan"]))
+        errors.append(np.asarray(poses) - target)
         rewards.append(total)
-        final.append((info["tilt"], info["pan"]))
-    final_err = np.abs(np.asarray(final) - target).mean(axis=0)
-    start_err = np.abs(np.asarray(start) - target).mean(axis=0)
+    return np.asarray(errors), np.asarray(rewards)
+
+
+def steadiness(errors: np.ndarray, near: float = NEAR) -> tuple[float, float]:
+    """(sign changes, reversals) per episode near the target, summed over tilt and pan (see the module doc)."""
+    both_near = (np.abs(errors[:, 1:]) <= near) & (np.abs(errors[:, :-1]) <= near)
+    sign_changes = (errors[:, 1:] * errors[:, :-1] < 0) & both_near
+    delta = np.diff(errors, axis=1)
+    reversals = (delta[:, 1:] * delta[:, :-1] < 0) & both_near[:, 1:] & both_near[:, :-1]
+    return float(sign_changes.sum(axis=(1, 2)).mean()), float(reversals.sum(axis=(1, 2)).mean())
+
+
+def evaluate_split(agent, env, split: str, episodes: int = PAPER_EPISODES,
+                   seed: int = PAPER_SEED, progress: bool = True) -> SplitResult:
+    """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length."""
+    errors, rewards = run_episodes(agent, env, start_options(env.series_pool, episodes, seed), progress,
+                                   f"{agent.name} {split}")
+    final_err, start_err = np.abs(errors[:, -1]).mean(axis=0), np.abs(errors[:, 0]).mean(axis=0)
     return SplitResult(agent.name, split, episodes, float(np.mean(rewards)), float(final_err[0]),
-                       float(final_err[1]), float(start_err[0]), float(start_err[1]))
+                       float(final_err[1]), float(start_err[0]), float(start_err[1]), *steadiness(errors))
 
 
 def evaluate(agent, splits: tuple[str, ...] = ("train", "test"), episodes: int = PAPER_EPISODES,
-             seed: int = PAPER_SEED, steps: int = PAPER_STEPS, progress: bool = True,
+             seed: int = PAPER_SEED, steps: int = PAPER_STEPS, progress: bool = True, continuous: bool = False,
              **env_kwargs) -> list[SplitResult]:
-    """The protocol on each split, in a fresh env per split (``env_kwargs`` go to :class:`FrontalShotEnv`)."""
+    """The protocol on each split, in a fresh env per split (``env_kwargs`` go to :class:`FrontalShotEnv`, or
+    with ``continuous`` to :class:`FrontalShotContinuousEnv`)."""
+    env_class = FrontalShotContinuousEnv if continuous else FrontalShotEnv
     results = []
     for split in splits:
-        env = FrontalShotEnv(split=split, max_episode_steps=steps, **env_kwargs)
+        env = env_class(split=split, max_episode_steps=steps, **env_kwargs)
         try:
             results.append(evaluate_split(agent, env, split, episodes, seed, progress))
         finally:

@@ -49,8 +49,13 @@ class MujocoBackend:
         """Fly tilt/pan rates (deg/s) for ``duration`` s, kept within the tilt/pan bounds; flight metrics."""
         return self.flight.fly_rates(tilt_rate, pan_rate, duration)
 
+    def set_head(self, tilt: float, pan: float) -> None:
+        """Turn the head so that it is seen frontally from orbit pose (tilt, pan): the head frame becomes the
+        orbit frame turned by Rz(pan) Ry(tilt) (mjfrontal.envs.motion). The drone does not move."""
+        self.flight.turn_head(tilt, pan)
+
     def pose(self) -> tuple[float, float]:
-        """The drone's actual relative (tilt, pan) now (degrees)."""
+        """The drone's actual (tilt, pan) on the orbit now (degrees): relative to the head while it is still."""
         return self.flight.pose()
 
     def observation(self) -> np.ndarray:

@@ -38,6 +38,7 @@ class Flight:
             raise ValueError("Flight expects the drone's free joint to be the model's only joint and its four "
                              "rotors to be actuators 0..3")
         self.model, self.data, self.params = m, data, params
+        self.head_body = scene.head_body
         self.controller = GeometricController.for_model(m, scene.drone_body, scene.rotor_actuators,
                                                         params.control_dt, params.gains)
         self.center = tuple(float(v) for v in params.head_pos)
@@ -58,6 +59,15 @@ class Flight:
         mujoco.mj_forward(m, d)
         self.controller.reset()
         self.rates.hold(tilt, pan)
+
+    def turn_head(self, tilt: float, pan: float) -> None:
+        """Turn the head body (no joint: its model frame) to face orbit pose (tilt, pan) and update the
+        positions and cameras that depend on it. Flights keep the orbit frame, the head's frame at rest."""
+        yaw, pitch = math.radians(self.params.head_yaw + pan), math.radians(tilt)
+        self.model.body_quat[self.head_body] = (math.cos(yaw / 2) * math.cos(pitch / 2), -math.sin(yaw / 2) * math.sin(pitch / 2),
+                                                math.cos(yaw / 2) * math.sin(pitch / 2), math.sin(yaw / 2) * math.cos(pitch / 2))
+        mujoco.mj_kinematics(self.model, self.data)
+        mujoco.mj_camlight(self.model, self.data)
 
     def pose(self) -> tuple[float, float]:
         return position_to_pose(self.data.qpos[0:3], center=self.center, head_yaw=self.params.head_yaw)

@@ -95,7 +95,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
         "env_rng": env.np_random.bit_generator.state,
         "action_space_rng": model.action_space.np_random.bit_generator.state,
         # at an episode boundary the next episode has already started: resuming restarts that same one
-        "env_start": ({"series": env.series, "tilt": env.tilt, "pan": env.pan} if env.steps == 0 else None),
+        "env_start": ({"series": env.series, "tilt": env.drone_tilt, "pan": env.drone_pan} if env.steps == 0 else None),
         "optimizer": {"class": type(model.policy.optimizer).__name__,
                       "param_groups": [{k: v for k, v in g.items() if k != "params"}
                                        for g in model.policy.optimizer.state_dict()["param_groups"]]},
