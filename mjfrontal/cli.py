@@ -25,6 +25,33 @@ def _add_data_args(p: argparse.ArgumentParser) -> None:
                    help="bonus variant: the authors' code (default) or Eq. 8 as written")
 
 
+def _add_task_args(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--target", type=float, nargs=2, default=(0.0, 0.0), metavar=("TILT", "PAN"),
+                   help="the shot to take (degrees; default 0 0, frontal); the oracle and the pose-regressor "
+                        "controller aim at it")
+    p.add_argument("--head-motion", choices=("turn", "random_walk"), default=None,
+                   help="a moving subject: the head turns during the episode")
+    p.add_argument("--head-speed", type=float, default=5.0, metavar="DEG",
+                   help="degrees per step of the head's motion (default 5)")
+
+
+def _task_kwargs(args: argparse.Namespace) -> dict:
+    return {"reward": args.reward, "target": tuple(args.target), "head_motion": args.head_motion,
+            "head_speed": args.head_speed}
+
+
+def _with_stay(agents: list) -> list:
+    """Stay rows first: one for the discrete env and one (zero rates) for the continuous env, as needed."""
+    from .agents import StayAgent
+
+    agents = [a for a in agents if not isinstance(a, StayAgent)]
+    kinds = sorted({bool(getattr(a, "continuous", False)) for a in agents}) or [False]
+    stays = [StayAgent(continuous=c) for c in kinds]
+    for stay in stays:
+        stay.name = "stay (zero rates)" if stay.continuous else "stay"
+    return stays + agents
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
@@ -33,18 +60,20 @@ def _evaluate(args: argparse.Namespace) -> int:
     import torch
 
     torch.set_num_threads(1)  # one observation at a time: a single thread is fastest and leaves the rest free
-    specs = (["stay"] if args.baselines else []) + [a for a in args.agent if not (args.baselines and a == "stay")]
-    agents = [make_agent(spec) for spec in specs]  # bad agent specs fail before the data loads
+    agents = [make_agent(spec, tuple(args.target)) for spec in args.agent]  # bad specs fail before the data loads
+    if args.baselines:
+        agents = _with_stay(agents)
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
     results = []
     for agent in agents:
         results += evaluate(agent, splits=tuple(args.split), episodes=args.episodes, seed=args.seed,
-                            steps=args.steps, faces=faces, backend=args.backend, reward=args.reward,
-                            train_persons=args.train_persons)
+                            steps=args.steps, faces=faces, backend=args.backend,
+                            train_persons=args.train_persons, continuous=getattr(agent, "continuous", False),
+                            **_task_kwargs(args))
     print(markdown_table(results))
     report = {"mjfrontal": __version__, "protocol": {"episodes": args.episodes, "steps": args.steps,
                                                     "seed": args.seed, "backend": args.backend,
-                                                    "reward": args.reward, "data": faces.source},
+                                                    "data": faces.source, **_task_kwargs(args)},
               "results": as_dicts(results)}
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
@@ -78,16 +107,17 @@ def _export_onnx(args: argparse.Namespace) -> int:
 def _video(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
-    from .envs import FrontalShotEnv
+    from .envs import FrontalShotContinuousEnv, FrontalShotEnv
     from .evaluation.protocol import start_options
     from .evaluation.video import record_rollout
 
     if args.backend != "mujoco":
         raise ValueError("videos show the flown scene: --backend must be mujoco")
-    agent = make_agent(args.agent)
+    agent = make_agent(args.agent, tuple(args.target))
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
-    env = FrontalShotEnv(faces=faces, split=args.split, backend="mujoco", reward=args.reward,
-                         max_episode_steps=args.steps)
+    env_class = FrontalShotContinuousEnv if getattr(agent, "continuous", False) else FrontalShotEnv
+    env = env_class(faces=faces, split=args.split, backend="mujoco", max_episode_steps=args.steps,
+                    **_task_kwargs(args))
     starts = start_options(env.series_pool, args.episodes, args.seed)  # drawn as the protocol draws them
     print(f"wrote {record_rollout(agent, env, args.out, starts, fps=args.fps)}")
     env.close()
@@ -106,8 +136,9 @@ def build_parser() -> argparse.ArgumentParser:
                                     "a Table II-style markdown table (mean episode reward, mean |final tilt|, "
                                     "mean |final pan|).")
     ev.add_argument("--agent", action="append", default=[], metavar="SPEC",
-                    help="stay | oracle | keras:PATH (the authors' HDF5 weights) | PATH.safetensors (a DQN or "
-                         "pose regressor we trained); repeatable")
+                    help="stay | oracle | keras:PATH (the authors' HDF5 weights) | PATH.safetensors (a DQN, "
+                         "pose regressor or continuous-control agent we trained: the last runs the continuous "
+                         "env) | PATH.onnx; repeatable")
     ev.add_argument("--no-baselines", dest="baselines", action="store_false",
                     help="leave out the Stay rows printed for reference")
     ev.add_argument("--split", nargs="+", choices=("train", "test", "all"), default=["train", "test"])
@@ -117,6 +148,7 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--seed", type=int, default=12345)
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
     _add_data_args(ev)
+    _add_task_args(ev)
     ev.set_defaults(func=_evaluate)
 
     from .training.cli import DESCRIPTION as TRAIN_DESCRIPTION, add_arguments as add_train_arguments, run as train
@@ -146,6 +178,7 @@ def build_parser() -> argparse.ArgumentParser:
     vi.add_argument("--seed", type=int, default=0)
     vi.add_argument("--fps", type=int, default=8)
     _add_data_args(vi)
+    _add_task_args(vi)
     vi.set_defaults(func=_video)
 
     sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",

@@ -22,12 +22,15 @@ class Agent(Protocol):
 
 
 class StayAgent:
-    """Never moves: the paper's "Stay" baseline."""
+    """Never moves: the paper's "Stay" baseline (``continuous``: zero rates, for the continuous env)."""
 
     name = "stay"
 
-    def act(self, obs: np.ndarray, info: dict) -> int:
-        return 0
+    def __init__(self, continuous: bool = False):
+        self.continuous = continuous
+
+    def act(self, obs: np.ndarray, info: dict):
+        return np.zeros(2, np.float32) if self.continuous else 0
 
 
 class OracleAgent:
@@ -75,8 +78,9 @@ def keras_agent(path: str) -> QNetworkAgent:
 def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     """An agent from a CLI spec (``target``: the shot it aims at, for the agents that take one: the oracle and
     the pose-regressor controller): ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
-    a ``.safetensors`` file we trained (a DQN from training/train_dqn.py or a pose regressor from
-    training/train_pose_regressor.py; its metadata says which), or an exported ``.onnx`` Q-network."""
+    a ``.safetensors`` file we trained (a DQN from training/train_dqn.py, a pose regressor from
+    training/train_pose_regressor.py or a continuous-control agent from training/train_continuous.py; its
+    metadata says which; the last one has ``continuous = True``), or an exported ``.onnx`` Q-network."""
     if spec == "stay":
         return StayAgent()
     if spec == "oracle":
@@ -86,6 +90,7 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     if spec.endswith(".safetensors"):
         from ..training.weights import FORMAT as QNET_FORMAT, load_qnet
         from .pose import FORMAT as POSE_FORMAT, PoseControllerAgent, load_pose_net
+        from .rates import FORMAT as RATES_FORMAT, load_rate_agent
         from .weights import read_metadata
 
         kind = read_metadata(spec).get("format")
@@ -93,7 +98,10 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
             return load_qnet(spec)
         if kind == POSE_FORMAT:
             return PoseControllerAgent(load_pose_net(spec), name=f"pose regressor:{Path(spec).name}", target=target)
-        raise ValueError(f"{spec}: unknown weights format {kind!r} (expected {QNET_FORMAT!r} or {POSE_FORMAT!r})")
+        if kind == RATES_FORMAT:
+            return load_rate_agent(spec)
+        raise ValueError(f"{spec}: unknown weights format {kind!r} (expected {QNET_FORMAT!r}, {POSE_FORMAT!r} "
+                         f"or {RATES_FORMAT!r})")
     if spec.endswith(".onnx"):
         from ..deploy import OnnxAgent
 

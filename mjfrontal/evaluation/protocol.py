@@ -107,10 +107,10 @@ def evaluate(agent, splits: tuple[str, ...] = ("train", "test"), episodes: int =
 
 
 def markdown_table(results: list[SplitResult]) -> str:
-    rows = ["| agent | split | mean reward | mean abs tilt (°) | mean abs pan (°) |",
-            "|---|---|---:|---:|---:|"]
-    rows += [f"| {r.agent} | {r.split} | {r.mean_reward:.2f} | {r.mean_abs_tilt:.2f} | {r.mean_abs_pan:.2f} |"
-             for r in results]
+    rows = ["| agent | split | mean reward | mean abs tilt (°) | mean abs pan (°) | sign changes | reversals |",
+            "|---|---|---:|---:|---:|---:|---:|"]
+    rows += [f"| {r.agent} | {r.split} | {r.mean_reward:.2f} | {r.mean_abs_tilt:.2f} | {r.mean_abs_pan:.2f} | "
+             f"{r.sign_changes:.2f} | {r.reversals:.2f} |" for r in results]
     return "\n".join(rows)
 
 

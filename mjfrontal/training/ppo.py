@@ -1,0 +1,217 @@
+"""PPO on the continuous env: commanded tilt/pan rates, the Table I network as a shared actor-critic trunk.
+
+Why PPO and not SAC: on this CPU an update of the image network costs ~5 ms per batch of 32. SAC updates
+an actor and two critics on a batch every env step (~40 ms a step); PPO reuses each rollout sample for a few
+epochs (~1.5 ms a step), and reaches the discrete agent's error within 100k steps.
+
+Run folder (``out_dir``):
+  config.json                  the PPOConfig
+  log.csv                      per rollout: step, mean episode reward, steps/s
+  evals.csv                    the paper's protocol (continuous env, the same grid starts) per checkpoint
+  weights/step_XXXXXXX.safetensors  the actor (TableINet with 2 outputs) at each checkpoint
+  best.safetensors             the checkpoint with the highest train-split mean reward
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from stable_baselines3 import PPO
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.monitor import Monitor
+from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
+from tqdm.auto import tqdm
+
+from ..agents.dqn import TableIExtractor
+from ..agents.rates import RateAgent, save_rate_net, to_rate_net
+from ..envs.backends import BACKENDS
+from ..envs.continuous import FrontalShotContinuousEnv
+from ..evaluation.protocol import evaluate
+from .config import bf16_supported
+from .logs import CsvTable
+
+EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
+               "test_reward", "test_tilt", "test_pan", "test_sign_changes", "test_reversals")
+
+
+@dataclass(frozen=True)
+class PPOConfig:
+    preset: str = "default"
+    total_steps: int = 150_000
+    n_envs: int = 4  # one process: the envs step in turn, their observations batched for the network
+    n_steps: int = 256  # per env and rollout
+    batch_size: int = 128
+    n_epochs: int = 4
+    learning_rate: float = 3e-4
+    gamma: float = 0.95
+    gae_lambda: float = 0.9
+    clip_range: float = 0.2
+    ent_coef: float = 0.0
+    vf_coef: float = 0.5
+    max_grad_norm: float = 0.5
+    log_std_init: float = -0.5
+    max_episode_steps: int = 50
+    backend: str = "mujoco"
+    reward: str = "paper"
+    head_motion: str | None = None  # train on a moving subject (see the env's head_motion)
+    head_speed: float = 5.0
+    eval_every: int = 50_000
+    eval_episodes: int = 100
+    eval_steps: int = 20
+    eval_seed: int = 12345
+    seed: int = 1
+    torch_threads: int = 1
+    bf16: bool | None = None  # None: where the CPU has native bf16
+
+    def __post_init__(self):
+        positive = ("total_steps", "n_envs", "n_steps", "batch_size", "n_epochs", "max_episode_steps",
+                    "eval_every", "eval_episodes", "eval_steps", "torch_threads")
+        bad = [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
+        if self.backend not in BACKENDS:
+            bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
+        if not 0 < self.gamma <= 1 or self.learning_rate <= 0:
+            bad.append(f"gamma={self.gamma}, learning_rate={self.learning_rate}")
+        if bad:
+            raise ValueError("invalid PPO config: " + ", ".join(bad))
+
+    def replace(self, **changes) -> "PPOConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+
+PPO_PRESETS = {
+    "default": PPOConfig(),
+    "smoke": PPOConfig(preset="smoke", total_steps=512, n_envs=2, n_steps=64, batch_size=32, n_epochs=2,
+                       backend="lookup", eval_every=256, eval_episodes=6, eval_steps=5, seed=0),
+}
+
+
+def make_vec_env(config: PPOConfig, faces) -> VecTransposeImage:
+    def make(rank: int):
+        return lambda: Monitor(FrontalShotContinuousEnv(
+            faces=faces, split="train", backend=config.backend, reward=config.reward,
+            max_episode_steps=config.max_episode_steps, head_motion=config.head_motion,
+            head_speed=config.head_speed))
+
+    return VecTransposeImage(DummyVecEnv([make(i) for i in range(config.n_envs)]))
+
+
+def make_ppo(config: PPOConfig, env) -> PPO:
+    model = PPO("CnnPolicy", env, n_steps=config.n_steps, batch_size=config.batch_size, n_epochs=config.n_epochs,
+                learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
+                clip_range=config.clip_range, ent_coef=config.ent_coef, vf_coef=config.vf_coef,
+                max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu", verbose=0,
+                policy_kwargs={"features_extractor_class": TableIExtractor, "net_arch": [],
+                               "log_std_init": config.log_std_init})
+    model.policy.to(memory_format=torch.channels_last)
+    model.policy.features_extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
+    return model
+
+
+class _Progress(BaseCallback):
+    def __init__(self, run: "_Run", progress: bool):
+        super().__init__()
+        self.run, self.progress, self.pbar = run, progress, None
+        self._t = self._step = None
+
+    def _on_training_start(self) -> None:
+        self.pbar = tqdm(total=self.run.config.total_steps, unit="step", desc="PPO", disable=not self.progress,
+                         dynamic_ncols=True, smoothing=0.1)
+        self._t, self._step = time.perf_counter(), 0
+
+    def _on_step(self) -> bool:
+        return True
+
+    def _on_rollout_end(self) -> None:
+        now, step = time.perf_counter(), self.num_timesteps
+        rewards = [ep["r"] for ep in self.model.ep_info_buffer]
+        row = {"step": step, "episode_reward": float(np.mean(rewards)) if rewards else float("nan"),
+               "steps_per_s": (step - self._step) / max(now - self._t, 1e-9)}
+        self.run.log.append(row)
+        self.pbar.update(step - self._step)
+        self.pbar.set_postfix(R=f"{row['episode_reward']:.1f}", refresh=False)
+        self._t, self._step = now, step
+
+    def _on_rollout_start(self) -> None:
+        if self.num_timesteps and self.num_timesteps // self.run.config.eval_every > self.run.evaluated:
+            started = time.perf_counter()
+            self.run.checkpoint(self.model)
+            self._t += time.perf_counter() - started
+
+    def _on_training_end(self) -> None:
+        self.run.checkpoint(self.model)
+        self.pbar.update(self.num_timesteps - self._step)
+        self.pbar.close()
+
+
+class _Run:
+    def __init__(self, config: PPOConfig, faces, out: Path, progress: bool):
+        self.config, self.faces, self.out, self.progress = config, faces, out, progress
+        self.log = CsvTable(out / "log.csv", ("step", "episode_reward", "steps_per_s"))
+        self.evals = CsvTable(out / "evals.csv", EVAL_FIELDS)
+        self.evaluated = 0
+        self.best: dict | None = None
+
+    def checkpoint(self, model: PPO) -> None:
+        step = model.num_timesteps
+        if self.evals.rows() and self.evals.rows()[-1]["step"] == step:
+            return
+        self.evaluated = step // self.config.eval_every
+        path = self.out / "weights" / f"step_{step:07d}.safetensors"
+        net = to_rate_net(model.policy)
+        save_rate_net(net, path, step=str(step), algorithm="PPO", backend=self.config.backend)
+        np_state = np.random.get_state()
+        with torch.random.fork_rng(devices=[]):
+            results = evaluate(RateAgent(net, f"PPO step {step}"), continuous=True,
+                               episodes=self.config.eval_episodes, seed=self.config.eval_seed,
+                               steps=self.config.eval_steps, progress=False, faces=self.faces,
+                               backend=self.config.backend, reward=self.config.reward)
+        np.random.set_state(np_state)
+        row = {"step": step}
+        for r in results:
+            row |= {f"{r.split}_reward": r.mean_reward, f"{r.split}_tilt": r.mean_abs_tilt,
+                    f"{r.split}_pan": r.mean_abs_pan, f"{r.split}_sign_changes": r.sign_changes,
+                    f"{r.split}_reversals": r.reversals}
+        self.evals.append(row)
+        line = (f"step {step:>8,}  train {row['train_reward']:6.2f} / {row['train_tilt']:5.2f} / "
+                f"{row['train_pan']:5.2f}   test {row['test_reward']:6.2f} / {row['test_tilt']:5.2f} / "
+                f"{row['test_pan']:5.2f}  (reward / tilt / pan)")
+        tqdm.write(line) if self.progress else print(line, flush=True)
+        if self.best is None or row["train_reward"] > self.best["train_reward"]:
+            self.best = row
+            tmp = self.out / ".best.safetensors.tmp"
+            shutil.copyfile(path, tmp)
+            os.replace(tmp, self.out / "best.safetensors")
+
+
+def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bool = True) -> dict:
+    """Train a PPO agent in a new run folder; returns a summary (evaluations, best checkpoint, speed)."""
+    out = Path(out_dir)
+    if (out / "config.json").exists():
+        raise FileExistsError(f"{out} already holds a run: choose another folder")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(config.torch_threads)
+    started = time.perf_counter()
+    env = make_vec_env(config, faces)
+    try:
+        model = make_ppo(config, env)
+        run = _Run(config, faces, out, progress)
+        model.learn(total_timesteps=config.total_steps, callback=_Progress(run, progress))
+        seconds = time.perf_counter() - started
+        return {"out_dir": str(out), "steps": model.num_timesteps, "seconds": seconds,
+                "steps_per_s": model.num_timesteps / seconds, "evals": run.evals.rows(),
+                "best": {"step": int(run.best["step"]), "path": str(out / "best.safetensors")}}
+    finally:
+        env.close()
+        torch.set_num_threads(threads)
