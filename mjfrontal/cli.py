@@ -84,6 +84,21 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _sweep(args: argparse.Namespace) -> int:
+    from .training.sweep import run_sweep
+
+    overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
+                                   "eval_episodes": args.eval_episodes, "backend": args.train_backend}.items()
+                 if v is not None}
+    seeds = args.seed_list or list(range(1, args.seeds + 1))
+    result = run_sweep(args.preset, seeds, args.out, hpid=args.hpid, dataset=args.dataset,
+                       cache_dir=args.cache_dir, overrides=overrides, address=args.address,
+                       max_concurrent=args.max_concurrent)
+    print(result["summary"])
+    print(f"\nwrote {Path(args.out) / 'sweep.csv'} and {Path(args.out) / 'summary.md'}", file=sys.stderr)
+    return 0
+
+
 def _synth_hpid(args: argparse.Namespace) -> int:
     from .data.synthetic import export_hpid
 
@@ -180,6 +195,26 @@ def build_parser() -> argparse.ArgumentParser:
     _add_data_args(vi)
     _add_task_args(vi)
     vi.set_defaults(func=_video)
+
+    sw = sub.add_parser("sweep", help="seeds x presets of DQN training through Ray Tune (the sweep extra)",
+                        description="Train every (preset, seed) as a Ray Tune trial, on a local Ray or on the "
+                                    "cluster at --address, and collect their Table III rows into OUT/sweep.csv "
+                                    "and a mean +- std summary (OUT/summary.md). Finished trials are read back, "
+                                    "unfinished ones resume.")
+    sw.add_argument("--preset", nargs="+", default=["default"], help="presets to run (default: default)")
+    sw.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
+    sw.add_argument("--seed-list", type=int, nargs="+", metavar="SEED", help="these seeds instead of 1..N")
+    sw.add_argument("--total-steps", type=int, metavar="N", help="stop each trial after N steps")
+    sw.add_argument("--eval-every", type=int, metavar="N")
+    sw.add_argument("--eval-episodes", type=int, metavar="N")
+    sw.add_argument("--train-backend", choices=("lookup", "mujoco"), help="the trials' env backend")
+    sw.add_argument("--address", help="a Ray cluster address (ray://HOST:10001, or auto); default: local Ray")
+    sw.add_argument("--max-concurrent", type=int, metavar="N", help="trials at once (default: as CPUs allow)")
+    sw.add_argument("--out", default="runs/sweep", metavar="DIR")
+    sw.add_argument("--dataset", choices=("hpid", "synthetic"), default=None)
+    sw.add_argument("--hpid", metavar="PATH", help="the HPID folder; default $MJFRONTAL_HPID")
+    sw.add_argument("--cache-dir", metavar="PATH")
+    sw.set_defaults(func=_sweep)
 
     sy = sub.add_parser("synth-hpid", help="write the procedural heads as an HPID-layout folder",
                         description="Render procedural 3D heads into the exact Pointing'04 layout (384x288 JPEGs "

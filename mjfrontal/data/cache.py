@@ -5,9 +5,12 @@ import json
 import os
 import shutil
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
+
+STALE_AFTER_S = 3600.0
 
 
 def cache_root(cache_dir: str | os.PathLike | None = None) -> Path:
@@ -31,12 +34,12 @@ def load_entry(folder: Path, names: tuple[str, ...]) -> tuple[dict[str, np.ndarr
 def write_entry(folder: Path, arrays: dict[str, np.ndarray], meta: dict) -> None:
     """Write the entry into a temporary sibling folder, then rename it into place.
 
-    A reader sees either no entry or a complete one; an interrupted write leaves only a temp folder that
-    is never read (and is removed by the next successful write of the same key).
+    A reader sees either no entry or a complete one; concurrent writers of the same key (parallel training
+    trials) each write their own temp folder and the first rename wins. An interrupted write leaves only a
+    temp folder that is never read, removed by a later successful write once it is an hour old (a younger
+    one may be a live writer's).
     """
     folder.parent.mkdir(parents=True, exist_ok=True)
-    for stale in folder.parent.glob(folder.name + ".tmp-*"):
-        shutil.rmtree(stale, ignore_errors=True)
     tmp = Path(tempfile.mkdtemp(prefix=folder.name + ".tmp-", dir=folder.parent))
     try:
         for name, array in arrays.items():
@@ -51,3 +54,9 @@ def write_entry(folder: Path, arrays: dict[str, np.ndarray], meta: dict) -> None
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
+    for stale in folder.parent.glob(folder.name + ".tmp-*"):
+        try:
+            if time.time() - stale.stat().st_mtime > STALE_AFTER_S:
+                shutil.rmtree(stale, ignore_errors=True)
+        except FileNotFoundError:
+            pass
