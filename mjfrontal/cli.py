@@ -84,6 +84,28 @@ def _evaluate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _track(args: argparse.Namespace) -> int:
+    from .agents import make_agent
+    from .data import load_faces
+    from .evaluation.tracking import plot_tracking, track, write_tracking_csv
+
+    import torch
+
+    torch.set_num_threads(1)
+    agents = [make_agent(spec) for spec in args.agent]
+    faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
+    results = [track(agent, args.head_motion, speed, split=args.split, episodes=args.episodes, steps=args.steps,
+                     seed=args.seed, faces=faces, backend=args.backend, reward=args.reward)
+               for agent in agents for speed in args.head_speed]
+    print(f"| agent | head motion | speed (°/step) | steady |tilt| (°) | steady |pan| (°) |\n|---|---|---:|---:|---:|")
+    for r in results:
+        print(f"| {r.agent} | {r.head_motion} | {r.head_speed:g} | {r.steady_tilt:.2f} | {r.steady_pan:.2f} |")
+    out = Path(args.out)
+    print(f"\nwrote {plot_tracking(results, out, f'{faces.source}: {args.split} split, {args.backend}')} and "
+          f"{write_tracking_csv(results, out.with_suffix('.csv'))}", file=sys.stderr)
+    return 0
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from .training.sweep import run_sweep
 
@@ -195,6 +217,24 @@ def build_parser() -> argparse.ArgumentParser:
     _add_data_args(vi)
     _add_task_args(vi)
     vi.set_defaults(func=_video)
+
+    tk = sub.add_parser("track", help="tracking error over time against a moving head (PNG + CSV)",
+                        description="Fly agents (discrete or continuous, from their weights) from the protocol's "
+                                    "starts while the head turns, and plot the mean absolute tilt/pan error "
+                                    "relative to the head at each step; prints the steady-state error (mean "
+                                    "of the last 10 steps).")
+    tk.add_argument("--agent", action="append", required=True, metavar="SPEC", help="as for evaluate; repeatable")
+    tk.add_argument("--head-motion", choices=("turn", "random_walk"), default="turn")
+    tk.add_argument("--head-speed", type=float, nargs="+", default=[2.0, 5.0], metavar="DEG",
+                    help="head speeds to run, degrees per step (default 2 5)")
+    tk.add_argument("--split", choices=("train", "test", "all"), default="test")
+    tk.add_argument("--episodes", type=int, default=100)
+    tk.add_argument("--steps", type=int, default=40)
+    tk.add_argument("--seed", type=int, default=12345)
+    tk.add_argument("--out", default="runs/tracking.png", metavar="FILE.png", help="the figure; the CSV goes "
+                                                                                   "beside it")
+    _add_data_args(tk)
+    tk.set_defaults(func=_track)
 
     sw = sub.add_parser("sweep", help="seeds x presets of DQN training through Ray Tune (the sweep extra)",
                         description="Train every (preset, seed) as a Ray Tune trial, on a local Ray or on the "

@@ -27,16 +27,21 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
+from safetensors.torch import load_file
 from tqdm.auto import tqdm
 
 from ..agents.dqn import TableIExtractor
-from ..agents.rates import RateAgent, save_rate_net, to_rate_net
+from ..agents.pose import FORMAT as POSE_FORMAT
+from ..agents.rates import FORMAT as RATES_FORMAT, RateAgent, save_rate_net, to_rate_net
+from ..agents.weights import WeightsError, read_metadata
 from ..envs.backends import BACKENDS
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..evaluation.protocol import evaluate
 from .config import bf16_supported
 from .logs import CsvTable
+from .weights import FORMAT as QNET_FORMAT
 
+TRUNK_FORMATS = (QNET_FORMAT, POSE_FORMAT, RATES_FORMAT)
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
                "test_reward", "test_tilt", "test_pan", "test_sign_changes", "test_reversals")
 
@@ -62,6 +67,9 @@ class PPOConfig:
     reward: str = "paper"
     head_motion: str | None = None  # train on a moving subject (see the env's head_motion)
     head_speed: float = 5.0
+    # Start the trunk (convolutions and the 128-64 dense layers) from another Table I network we trained
+    # (a DQN, a pose regressor or a continuous agent .safetensors); None: from scratch
+    init_from: str | None = None
     eval_every: int = 50_000
     eval_episodes: int = 100
     eval_steps: int = 20
@@ -112,9 +120,22 @@ def make_ppo(config: PPOConfig, env) -> PPO:
                 max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu", verbose=0,
                 policy_kwargs={"features_extractor_class": TableIExtractor, "net_arch": [],
                                "log_std_init": config.log_std_init})
+    if config.init_from:
+        load_trunk(model.policy.features_extractor, config.init_from)
     model.policy.to(memory_format=torch.channels_last)
     model.policy.features_extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
     return model
+
+
+def load_trunk(extractor: TableIExtractor, path: str | os.PathLike) -> None:
+    """Copy the convolutions and hidden dense layers of a trained Table I network file into ``extractor``."""
+    fmt = read_metadata(path).get("format")
+    if fmt not in TRUNK_FORMATS:
+        raise WeightsError(f"{path}: cannot start a trunk from format {fmt!r} (expected one of {TRUNK_FORMATS})")
+    state = load_file(str(path))
+    extractor.features.load_state_dict({k[len("features."):]: v for k, v in state.items() if k.startswith("features.")})
+    extractor.hidden.load_state_dict({k[len("head."):]: v for k, v in state.items()
+                                      if k.startswith(("head.0.", "head.2."))})
 
 
 class _Progress(BaseCallback):
