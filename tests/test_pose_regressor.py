@@ -38,3 +38,15 @@ def test_save_load_and_controller(small_net, faces, tmp_path):
     (tmp_path / "junk.safetensors").write_bytes(b"junk")
     with pytest.raises(ValueError, match="junk.safetensors: not a readable safetensors file"):
         load_pose_net(tmp_path / "junk.safetensors")
+
+
+def test_controller_aims_at_a_non_frontal_target(small_net, faces, tmp_path):
+    """Conditioned on a target, the same regressor flies to that shot instead of the frontal one."""
+    path = save_pose_net(small_net, tmp_path / "pose.safetensors", data="hpid")
+    target = (30.0, -45.0)
+    aimed, = evaluate(make_agent(str(path), target), splits=("train",), episodes=40, faces=faces, backend="lookup",
+                      target=target, progress=False)
+    frontal, = evaluate(make_agent(str(path)), splits=("train",), episodes=40, faces=faces, backend="lookup",
+                        target=target, progress=False)  # scored against the target, flown to frontal
+    assert aimed.mean_abs_tilt < 0.5 * aimed.start_abs_tilt and aimed.mean_abs_pan < 0.5 * aimed.start_abs_pan
+    assert aimed.mean_abs_pan < 15.0 < frontal.mean_abs_pan - 20.0

@@ -84,6 +84,8 @@ def record_rollout(agent, env: FrontalShotBase, out: str | os.PathLike, starts: 
                 while True:
                     caption = [f"{agent.name}  episode {episode + 1}", f"tilt {info['tilt']:+.0f}  pan {info['pan']:+.0f}"
                                f"  action: {action}", f"return {total:+.2f}"]
+                    if env.motion is not None:
+                        caption[-1] += f"   head turned to {info['head_tilt']:+.0f}/{info['head_pan']:+.0f}"
                     frame = _caption(camera.frame(), caption)
                     for _ in range(hold):
                         writer.append_data(frame)
