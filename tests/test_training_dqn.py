@@ -159,3 +159,22 @@ def test_config_validation_and_round_trip():
     config = PAPER.resolved()
     assert DQNConfig.from_dict(config.to_dict()) == config
     assert PAPER.exploration_fraction == pytest.approx(900_000 / 800_000)
+
+
+def test_a_non_frontal_shot_trains_and_scores_against_its_target(faces, tmp_path):
+    import json
+
+    from mjfrontal.training import train_dqn
+    from mjfrontal.training.dqn import make_env
+
+    config = get_preset("smoke", shot=(15, -30), total_steps=200, eval_every=200, eval_episodes=4)
+    assert config.shot == (15.0, -30.0)
+    assert DQNConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config  # a JSON list reads back
+    assert make_env(config, faces).venv.envs[0].unwrapped.target == (15.0, -30.0)
+    with pytest.raises(ValueError, match=r"shot=\(1.0,\)"):
+        DQNConfig(shot=(1,))
+    frontal = train_dqn(get_preset("smoke", total_steps=200, eval_every=200, eval_episodes=4), faces,
+                        tmp_path / "frontal", progress=False)
+    aimed = train_dqn(config, faces, tmp_path / "aimed", progress=False)
+    # the untrained network at step 0 is the same; only the scoring target differs
+    assert frontal["table3"][0]["train_pan"] != aimed["table3"][0]["train_pan"]

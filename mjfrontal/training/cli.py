@@ -23,6 +23,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--eval-episodes", type=int, metavar="N", help="protocol episodes per split (paper: 500)")
     parser.add_argument("--backend", choices=("lookup", "mujoco"), help="observation backend (default: lookup)")
     parser.add_argument("--seed", type=int, help="training seed")
+    parser.add_argument("--shot", type=float, nargs=2, metavar=("TILT", "PAN"),
+                        help="train for a non-frontal shot: the target tilt and pan (degrees; default 0 0)")
     parser.add_argument("--threads", type=int, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
     parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
                         help="float32 convolutions even where the CPU has bf16")
@@ -43,7 +45,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-             "backend": "backend", "seed": "seed", "threads": "torch_threads", "bf16": "bf16"}
+             "backend": "backend", "seed": "seed", "shot": "shot", "threads": "torch_threads", "bf16": "bf16"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:

@@ -53,6 +53,7 @@ class DQNConfig:
     # Environment
     backend: str = "lookup"
     reward: str = "reference"
+    shot: tuple[float, float] = (0.0, 0.0)  # the target (tilt, pan) of the shot: (0, 0) is the paper's frontal
     seed: int = 1
     # Speed: None means auto. bf16: where the CPU has native bf16. target_cache: where the buffer is at most
     # 16 target intervals (each update then evaluates the target network on fewer samples than a batch).
@@ -64,6 +65,7 @@ class DQNConfig:
     target_cache: bool | None = None
 
     def __post_init__(self):
+        object.__setattr__(self, "shot", tuple(float(v) for v in self.shot))  # a JSON list reads back as a tuple
         positive = ("total_steps", "max_episode_steps", "buffer_size", "batch_size", "train_freq",
                     "target_update_interval", "exploration_steps", "eval_every", "eval_episodes", "eval_steps",
                     "keep_checkpoints")
@@ -76,6 +78,8 @@ class DQNConfig:
             bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
         if self.reward not in VARIANTS:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
+        if len(self.shot) != 2:
+            bad.append(f"shot={self.shot} (expected (tilt, pan))")
         if self.torch_threads is not None and self.torch_threads < 1:
             bad.append(f"torch_threads={self.torch_threads}")
         if bad:

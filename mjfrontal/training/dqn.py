@@ -40,7 +40,7 @@ RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpo
 
 
 def make_env(config: DQNConfig, faces) -> VecTransposeImage:
-    env = FrontalShotEnv(faces=faces, split="train", backend=config.backend, reward=config.reward,
+    env = FrontalShotEnv(faces=faces, split="train", backend=config.backend, reward=config.reward, target=config.shot,
                          max_episode_steps=config.max_episode_steps)
     return VecTransposeImage(DummyVecEnv([lambda: Monitor(env)]))
 
@@ -184,7 +184,8 @@ class Run:
             agent = greedy_agent(model, f"D-RL step {step}")
             results = evaluate(agent, splits=("train", "test"), episodes=self.config.eval_episodes,
                                seed=self.config.eval_seed, steps=self.config.eval_steps, progress=False,
-                               faces=self.faces, backend=self.config.backend, reward=self.config.reward)
+                               faces=self.faces, backend=self.config.backend, reward=self.config.reward,
+                               target=self.config.shot)
         np.random.set_state(np_state)
         row = {"step": step}
         for r in results:
