@@ -53,3 +53,18 @@ def test_paper_bonus_compares_with_start_error():
     assert r(frontal_error(0, 30)) == pytest.approx(-0.15)
     with pytest.raises(ValueError, match="reward variant"):
         EpisodeReward("eq9")
+
+
+def test_steadiness_counts_overshoots_and_back_and_forth_not_jitter():
+    import numpy as np
+
+    from mjfrontal.evaluation.protocol import steadiness
+
+    def one(tilt, pan):
+        return np.stack([np.asarray(tilt, float), np.asarray(pan, float)], axis=-1)[None]
+
+    assert steadiness(one([30, 15, 0, 0, 0], [45, 30, 15, 0, 0])) == (0.0, 0.0)  # straight in, then still
+    assert steadiness(one([0] * 5, [15, 0, 15, 0, 15])) == (0.0, 3.0)  # hopping: no overshoot, 3 reversals
+    assert steadiness(one([0] * 5, [10, -5, 4, -3, 2])) == (4.0, 3.0)  # ringing around frontal
+    assert steadiness(one([0.2, -0.3, 0.1, -0.2], [0.1, -0.1, 0.2, -0.4])) == (0.0, 0.0)  # hover jitter
+    assert steadiness(one([0] * 4, [40, -40, 40, -40])) == (0.0, 0.0)  # far from frontal: not counted

@@ -8,7 +8,8 @@ The same protocol scores the continuous env (the same grid starts, ``continuous=
 (``head_motion=...``), and two measures of how steady the shot is near frontal (the paper names the
 agent's oscillations there as a weakness), counted per episode over both axes while the error is within
 ``NEAR`` degrees: ``sign_changes`` of the error (overshooting the target) and ``reversals`` of its change
-(back-and-forth moves, which also catch a discrete agent hopping between frontal and one step off).
+(back-and-forth moves, which also catch a discrete agent hopping between frontal and one step off), both
+ignoring anything under ``TOL`` degrees.
 """
 from __future__ import annotations
 
@@ -22,6 +23,7 @@ from ..envs.continuous import FrontalShotContinuousEnv
 from ..envs.frontal_shot import FrontalShotEnv
 
 NEAR = 15.0  # degrees: one grid step of pan
+TOL = 0.5  # degrees: smaller errors and moves count as none
 PAPER_SEED = 12345
 PAPER_EPISODES = 500
 PAPER_STEPS = 20
@@ -71,11 +73,15 @@ def run_episodes(agent, env, starts: list[dict], progress: bool = True,
     return np.asarray(errors), np.asarray(rewards)
 
 
-def steadiness(errors: np.ndarray, near: float = NEAR) -> tuple[float, float]:
-    """(sign changes, reversals) per episode near the target, summed over tilt and pan (see the module doc)."""
+def steadiness(errors: np.ndarray, near: float = NEAR, tol: float = TOL) -> tuple[float, float]:
+    """(sign changes, reversals) per episode near the target, summed over tilt and pan (see the module doc).
+    Errors and moves within ``tol`` degrees count as zero, so a hovering drone's millimetre jitter is no
+    oscillation."""
+    e = np.where(np.abs(errors) > tol, errors, 0.0)
     both_near = (np.abs(errors[:, 1:]) <= near) & (np.abs(errors[:, :-1]) <= near)
-    sign_changes = (errors[:, 1:] * errors[:, :-1] < 0) & both_near
+    sign_changes = (e[:, 1:] * e[:, :-1] < 0) & both_near
     delta = np.diff(errors, axis=1)
+    delta = np.where(np.abs(delta) > tol, delta, 0.0)
     reversals = (delta[:, 1:] * delta[:, :-1] < 0) & both_near[:, 1:] & both_near[:, :-1]
     return float(sign_changes.sum(axis=(1, 2)).mean()), float(reversals.sum(axis=(1, 2)).mean())
 
