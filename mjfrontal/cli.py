@@ -101,7 +101,9 @@ def _track(args: argparse.Namespace) -> int:
     for r in results:
         print(f"| {r.agent} | {r.head_motion} | {r.head_speed:g} | {r.steady_tilt:.2f} | {r.steady_pan:.2f} |")
     out = Path(args.out)
-    print(f"\nwrote {plot_tracking(results, out, f'{faces.source}: {args.split} split, {args.backend}')} and "
+    data = "HPID" if faces.heads is None else "procedural heads"
+    title = f"{data}, {args.split} persons, {args.backend} backend: the head turns ({args.head_motion})"
+    print(f"\nwrote {plot_tracking(results, out, title)} and "
           f"{write_tracking_csv(results, out.with_suffix('.csv'))}", file=sys.stderr)
     return 0
 

@@ -16,6 +16,9 @@ SHIPPED = [
     ("dqn-default-synthetic.safetensors", "synthetic", "lookup", (17.02, 0.12, 0.18), (13.51, 4.38, 1.71)),
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
+    # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
+    ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
+    ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.77, 2.12), (15.10, 3.57, 2.43)),
 ]
 
 
@@ -25,8 +28,12 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
     assert path.stat().st_size < 1_000_000
     faces = request.getfixturevalue("faces" if data == "hpid" else "synthetic_faces")
     agent = make_agent(str(path))
-    train, test = evaluate(agent, faces=faces, backend=backend, progress=False,
+    # reward="reference" for every agent, as mjfrontal evaluate scores them (the rows the README quotes)
+    train, test = evaluate(agent, faces=faces, backend=backend, progress=False, reward="reference",
                            continuous=getattr(agent, "continuous", False))
-    assert (round(train.mean_reward, 2), round(train.mean_abs_tilt, 2), round(train.mean_abs_pan, 2)) == train_row
-    assert (round(test.mean_reward, 2), round(test.mean_abs_tilt, 2), round(test.mean_abs_pan, 2)) == test_row
+    # the flown scene's continuous poses: a renderer built for another CPU may round a pixel otherwise
+    tol = 0.0 if backend == "lookup" else 0.05
+    for result, row in ((train, train_row), (test, test_row)):
+        got = (result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan)
+        assert got == pytest.approx(row, abs=tol + 0.005), (result.split, got)
 
