@@ -16,7 +16,8 @@ class FrontalShotEnv(FrontalShotBase):
     """Discrete(5): 0 stay, 1 up (tilt index -1), 2 down (+1), 3 left (pan index -1), 4 right (+1).
 
     The moves step the drone's orbit pose on the grid; with a moving head (``head_motion``) the pose relative
-    to the head, which the task scores, leaves the grid. A move past a grid end leaves the pose unchanged. Episodes are truncated, never terminated.
+    to the head, which the task scores, leaves the grid. A move past a grid end leaves the pose unchanged.
+    Episodes are truncated, never terminated.
     ``reset(options={"series": i, "tilt": t, "pan": p})`` sets the start (grid degrees); any key left out
     is drawn from the env's seeded generator.
     """

@@ -35,9 +35,11 @@ class MujocoBackend:
         return self.scene.n_series
 
     def reset(self, series: int, tilt: float, pan: float) -> None:
-        """Place the drone hovering at rest at (tilt, pan) on the sphere (no flight) and show ``series``."""
+        """Place the drone hovering at rest at (tilt, pan) on the sphere (no flight), the head still (not
+        turned), and show ``series``."""
         if not (isinstance(series, (int, np.integer)) and 0 <= series < self.scene.n_series):
             raise ValueError(f"series must be an int in [0, {self.scene.n_series}), got {series!r}")
+        self.flight.turn_head(0.0, 0.0)
         self.flight.place(tilt, pan)
         self.renderer.series = int(series)
 

@@ -63,9 +63,9 @@ class Flight:
     def turn_head(self, tilt: float, pan: float) -> None:
         """Turn the head body (no joint: its model frame) to face orbit pose (tilt, pan) and update the
         positions and cameras that depend on it. Flights keep the orbit frame, the head's frame at rest."""
-        yaw, pitch = math.radians(self.params.head_yaw + pan), math.radians(tilt)
-        self.model.body_quat[self.head_body] = (math.cos(yaw / 2) * math.cos(pitch / 2), -math.sin(yaw / 2) * math.sin(pitch / 2),
-                                                math.cos(yaw / 2) * math.sin(pitch / 2), math.sin(yaw / 2) * math.cos(pitch / 2))
+        yaw, pitch = math.radians(self.params.head_yaw + pan) / 2, math.radians(tilt) / 2
+        cy, sy, cp, sp = math.cos(yaw), math.sin(yaw), math.cos(pitch), math.sin(pitch)
+        self.model.body_quat[self.head_body] = (cy * cp, -sy * sp, cy * sp, sy * cp)  # qz(yaw) * qy(pitch)
         mujoco.mj_kinematics(self.model, self.data)
         mujoco.mj_camlight(self.model, self.data)
 
