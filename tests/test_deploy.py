@@ -1,4 +1,6 @@
 """On-drone deployment: the ONNX export runs in onnxruntime with torch's outputs and the same decisions."""
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -39,3 +41,24 @@ def test_cli_export_and_bad_files(reference_model, tmp_path, capsys):
     (tmp_path / "junk.onnx").write_bytes(b"junk")
     with pytest.raises(ValueError, match="junk.onnx: not a loadable ONNX model"):
         OnnxAgent(tmp_path / "junk.onnx")
+
+
+def test_preprocessing_is_folded_into_the_first_convolution(exported, faces, tmp_path):
+    import onnx
+    import torch
+
+    from mjfrontal.deploy.onnx import _channel_affine
+
+    _, path = exported
+    ops = [n.op_type for n in onnx.load(str(path)).graph.node]
+    assert ops.index("Conv") <= 2 and not {"Sub", "Slice", "Div", "Gather"} & set(ops), ops
+    # our own agents (RGB / 255) fold the same way, and keep torch's outputs
+    ours = make_agent(str(Path(__file__).resolve().parents[1] / "models" / "dqn-default-hpid.safetensors"))
+    onnx_ours = OnnxAgent(export_onnx(ours, tmp_path / "ours.onnx"))
+    crops = np.asarray(faces.grid[1::7].reshape(-1, 64, 64, 3))
+    assert max(np.abs(onnx_ours.q_values(x) - ours.q_values(x)).max() for x in crops) < 1e-5
+    # a preprocessing that is not a per-pixel colour map is left as it is
+    assert _channel_affine(lambda x: (x.permute(0, 3, 1, 2).float() / 255) ** 2) == (None, None)
+    a, d = _channel_affine(lambda x: x.flip(-1).permute(0, 3, 1, 2).float() - 7)
+    assert torch.equal(a, torch.eye(3, dtype=torch.float64).flip(1)) and torch.equal(d, torch.full((3,), -7.0,
+                                                                                                     dtype=torch.float64))

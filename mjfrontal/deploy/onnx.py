@@ -2,6 +2,7 @@
 input (1, 64, 64, 3) uint8 RGB, output (1, 5) Q-values. Needs the ``deploy`` extra (onnx, onnxruntime)."""
 from __future__ import annotations
 
+import copy
 import os
 import warnings
 from pathlib import Path
@@ -13,12 +14,53 @@ from ..agents.policies import QNetworkAgent
 
 
 class _Deployed(torch.nn.Module):
+    """Raw frames in, Q-values out. The preprocessing (the authors' BGR flip and mean, or our / 255) is a
+    per-pixel affine map of the colour channels, so it is folded into the first convolution (valid padding:
+    every tap sees a real pixel), exactly up to float rounding; it leaves only a cast and a transpose in front
+    of the network, where onnxruntime otherwise spent half of a frame's time."""
+
     def __init__(self, agent: QNetworkAgent):
         super().__init__()
-        self.net, self.preprocess = agent.net, agent.preprocess
+        self.net = copy.deepcopy(agent.net).eval()
+        conv = self.net.features[0]
+        a, d = _channel_affine(agent.preprocess)
+        if a is None or conv.padding != (0, 0):
+            self.net, self.preprocess = agent.net, agent.preprocess  # not foldable: keep it as it is
+            return
+        with torch.no_grad():
+            w = conv.weight.double()
+            conv.bias.copy_(conv.bias.double() + torch.einsum("ocij,c->o", w, d))
+            conv.weight.copy_(torch.einsum("ocij,ck->okij", w, a))
+        self.preprocess = _to_nchw_float
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         return self.net(self.preprocess(obs))
+
+
+def _to_nchw_float(obs: torch.Tensor) -> torch.Tensor:
+    return obs.permute(0, 3, 1, 2).to(torch.float32)
+
+
+def _channel_affine(preprocess) -> tuple[torch.Tensor | None, torch.Tensor | None]:
+    """(A, d) with preprocess(x)[c] = sum_k A[c, k] x[k] + d[c] at every pixel, or (None, None) when the
+    preprocessing is not such a map (checked on random frames)."""
+    with torch.no_grad():
+        def apply(x):
+            return preprocess(x).double()
+
+        zero = torch.zeros(1, 2, 2, 3, dtype=torch.uint8)
+        d = apply(zero)[0, :, 0, 0]
+        cols = []
+        for k in range(3):
+            unit = zero.clone()
+            unit[..., k] = 1
+            cols.append(apply(unit)[0, :, 0, 0] - d)
+        a = torch.stack(cols, dim=1)
+        x = torch.randint(0, 256, (2, 8, 8, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+        expected = torch.einsum("ck,nhwk->nchw", a, x.double()) + d[None, :, None, None]
+        if apply(x).shape != expected.shape or not torch.allclose(apply(x), expected, atol=1e-6):
+            return None, None
+    return a, d
 
 
 def export_onnx(agent: QNetworkAgent, path: str | os.PathLike) -> Path:
