@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import os
+import time
 from pathlib import Path
 
 import numpy as np
@@ -80,7 +81,8 @@ def run_sweep(presets: list[str], seeds: list[int], out_dir: str | os.PathLike, 
                  "dataset": dataset, "cache_dir": None if cache_dir is None else str(Path(cache_dir).resolve())}
         tuner = tune.Tuner(tune.with_resources(_trial, {"cpu": cpus_per_trial}), param_space=space,
                            tune_config=tune.TuneConfig(max_concurrent_trials=max_concurrent),
-                           run_config=tune.RunConfig(name="tune", storage_path=str(out / "ray"), verbose=1))
+                           run_config=tune.RunConfig(name=time.strftime("tune-%Y%m%d-%H%M%S"),
+                                                     storage_path=str(out / "ray"), verbose=1))
         grid = tuner.fit()
         errors = [r.error for r in grid if r.error is not None]
         if errors:
