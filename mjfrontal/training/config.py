@@ -7,6 +7,7 @@ runs one extra update, i.e. 51 updates and 51 buffer slots per 50-step episode.
 from __future__ import annotations
 
 import dataclasses
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import torch
@@ -147,6 +148,17 @@ def get_preset(name: str, **overrides) -> DQNConfig:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}: expected one of {sorted(PRESETS)}")
     return PRESETS[name].replace(**overrides)
+
+
+@contextmanager
+def torch_threads(n: int):
+    """Run the block with ``n`` torch threads, then restore the caller's setting."""
+    saved = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(saved)
 
 
 def bf16_supported() -> bool:

@@ -11,6 +11,7 @@ Run folder layout (``out_dir``):
 from __future__ import annotations
 
 import json
+from contextlib import closing
 import math
 import os
 import shutil
@@ -30,7 +31,7 @@ from ..agents.policies import QNetworkAgent
 from ..envs.frontal_shot import FrontalShotEnv
 from ..evaluation.protocol import evaluate
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
-from .config import DQNConfig
+from .config import DQNConfig, torch_threads
 from .logs import LOG_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
 from .weights import rgb01_preprocess, save_qnet
 
@@ -241,11 +242,8 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
         shutil.rmtree(stale, ignore_errors=True)  # left by a killed run
     (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
 
-    threads = torch.get_num_threads()
-    torch.set_num_threads(config.torch_threads)
     started = time.perf_counter()
-    env = make_env(config, faces)
-    try:
+    with torch_threads(config.torch_threads), closing(make_env(config, faces)) as env:
         model = make_model(config, env)
         start_step = None
         if resume:
@@ -267,6 +265,3 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
                 "seconds": time.perf_counter() - started,
                 "steps_per_s": steps_done / max(time.perf_counter() - started, 1e-9),
                 "config": config.to_dict()}
-    finally:
-        env.close()
-        torch.set_num_threads(threads)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from contextlib import closing
 import os
 import shutil
 import time
@@ -37,7 +38,7 @@ from ..agents.weights import WeightsError, read_metadata
 from ..envs.backends import BACKENDS
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..evaluation.protocol import evaluate
-from .config import bf16_supported
+from .config import bf16_supported, torch_threads
 from .logs import CsvTable
 from .weights import FORMAT as QNET_FORMAT
 
@@ -221,11 +222,8 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         raise FileExistsError(f"{out} already holds a run: choose another folder")
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
-    threads = torch.get_num_threads()
-    torch.set_num_threads(config.torch_threads)
     started = time.perf_counter()
-    env = make_vec_env(config, faces)
-    try:
+    with torch_threads(config.torch_threads), closing(make_vec_env(config, faces)) as env:
         model = make_ppo(config, env)
         run = _Run(config, faces, out, progress)
         model.learn(total_timesteps=config.total_steps, callback=_Progress(run, progress))
@@ -233,6 +231,3 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         return {"out_dir": str(out), "steps": model.num_timesteps, "seconds": seconds,
                 "steps_per_s": model.num_timesteps / seconds, "evals": run.evals.rows(),
                 "best": {"step": int(run.best["step"]), "path": str(out / "best.safetensors")}}
-    finally:
-        env.close()
-        torch.set_num_threads(threads)
