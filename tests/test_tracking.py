@@ -37,3 +37,9 @@ def test_track_command(hpid_path, cache_dir, tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     rows = [line for line in res.stdout.splitlines() if line.startswith("| oracle | turn |")]
     assert len(rows) == 2 and out.is_file() and out.with_suffix(".csv").is_file()
+
+
+def test_a_moving_head_run_repeats(faces):
+    runs = [track(OracleAgent(), "random_walk", 4.0, episodes=6, steps=10, faces=faces, backend="lookup")
+            for _ in range(2)]
+    assert np.array_equal(runs[0].pan, runs[1].pan) and np.array_equal(runs[0].tilt, runs[1].tilt)

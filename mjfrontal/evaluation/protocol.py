@@ -55,14 +55,16 @@ def start_options(series_pool: tuple[int, ...], episodes: int, seed: int) -> lis
     return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]} for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
 
 
-def run_episodes(agent, env, starts: list[dict], progress: bool = True,
-                 desc: str = "") -> tuple[np.ndarray, np.ndarray]:
+def run_episodes(agent, env, starts: list[dict], progress: bool = True, desc: str = "",
+                 seed: int = PAPER_SEED) -> tuple[np.ndarray, np.ndarray]:
     """Greedy episodes from the given reset options: the signed (tilt, pan) error against the env's target
-    at each step, start included, (episodes, steps + 1, 2), and each episode's total reward."""
+    at each step, start included, (episodes, steps + 1, 2), and each episode's total reward. The env is
+    seeded at the first reset, so what the starts leave to chance (a moving head's turns) repeats too."""
     target = np.asarray(env.target)
     errors, rewards = [], []
-    for options in tqdm(starts, desc=desc or agent.name, unit="ep", disable=not progress, leave=False):
-        obs, info = env.reset(options=options)
+    for i, options in enumerate(tqdm(starts, desc=desc or agent.name, unit="ep", disable=not progress,
+                                     leave=False)):
+        obs, info = env.reset(seed=seed if i == 0 else None, options=options)
         poses, total, truncated = [(info["tilt"], info["pan"])], 0.0, False
         while not truncated:
             obs, reward, _, truncated, info = env.step(agent.act(obs, info))
@@ -90,7 +92,7 @@ def evaluate_split(agent, env, split: str, episodes: int = PAPER_EPISODES,
                    seed: int = PAPER_SEED, progress: bool = True) -> SplitResult:
     """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length."""
     errors, rewards = run_episodes(agent, env, start_options(env.series_pool, episodes, seed), progress,
-                                   f"{agent.name} {split}")
+                                   f"{agent.name} {split}", seed)
     final_err, start_err = np.abs(errors[:, -1]).mean(axis=0), np.abs(errors[:, 0]).mean(axis=0)
     return SplitResult(agent.name, split, episodes, float(np.mean(rewards)), float(final_err[0]),
                        float(final_err[1]), float(start_err[0]), float(start_err[1]), *steadiness(errors))

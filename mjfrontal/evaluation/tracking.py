@@ -48,7 +48,7 @@ def track(agent, head_motion: str, head_speed: float, *, split: str = "test", ep
                     **env_kwargs)
     try:
         errors, _ = run_episodes(agent, env, start_options(env.series_pool, episodes, seed), progress,
-                                 f"{agent.name} {head_motion} {head_speed:g}")
+                                 f"{agent.name} {head_motion} {head_speed:g}", seed)
     finally:
         env.close()
     mean = np.abs(errors).mean(axis=0)
