@@ -8,6 +8,7 @@ import torch
 from stable_baselines3.common.logger import configure
 
 from mjfrontal.agents.dqn import TableIExtractor, to_table_i
+from mjfrontal.agents.fused.optim import FusedRMSprop
 from mjfrontal.agents.network import TableINet
 from mjfrontal.training import get_preset, rgb01_preprocess
 from mjfrontal.training.config import PAPER, DQNConfig
@@ -97,7 +98,8 @@ def test_paper_preset_reaches_sb3_and_torch(faces):
     finally:
         env.close()
     opt = model.policy.optimizer
-    assert type(opt) is torch.optim.RMSprop and len(opt.param_groups) == 1
+    # torch's RMSprop, or its one-call-per-step subclass with the fused kernels (same state dict)
+    assert type(opt) is (FusedRMSprop if config.fused else torch.optim.RMSprop) and len(opt.param_groups) == 1
     group = opt.param_groups[0]
     assert (group["lr"], group["alpha"], group["eps"], group["momentum"], group["centered"], group["weight_decay"]) \
         == (5e-5, 0.9, 1e-7, 0, False, 0)

@@ -6,15 +6,19 @@ the update itself in training mode, so batch norm behaves as it did for the auth
 """
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
+
 import numpy as np
 import torch
 import torch.nn.functional as F
 from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.dqn.policies import CnnPolicy
 from torch import nn
 
+from . import fused
 from .network import TableINet
 
 
@@ -24,8 +28,14 @@ class TableIExtractor(BaseFeaturesExtractor):
     ``bf16``: the conv blocks run under bfloat16 autocast, channels-last; the dense layers stay float32 so
     Q-values (up to ~20) keep their precision. Each block computes relu(pool(bn(conv))): relu and max-pool
     commute exactly (values and gradients), and pooling first leaves relu a quarter of the elements.
-    In inference (eval mode, no grad) batch norm is folded into the conv and the pool is two elementwise
-    maxima, which on a CPU beats max_pool2d; same function, float rounding aside.
+    ``fused``: :meth:`prepare` gives the first conv a space-to-depth input (a 3x3 stride-1 conv of 12
+    channels instead of a 5x5 stride-2 conv of 3, the same sums), and in training batch norm, pool and relu
+    run as one kernel each way (:mod:`.fused`); the same function, float rounding aside.
+    In inference (eval mode, no grad) batch norm is folded into the conv, and pool and relu are one pass
+    (the fused kernel where it is built: max and relu are exact, so the result is the same either way).
+    ``cache_folded``: keep the folded weights until :meth:`invalidate_folded` (for a network whose owner
+    knows when it changes, as DoubleDQN's target network; tensor versions cannot tell, since SB3's target
+    copy and torch's batch norm write through ``.data`` and inside kernels).
     """
 
     def __init__(self, observation_space: spaces.Box):
@@ -34,24 +44,87 @@ class TableIExtractor(BaseFeaturesExtractor):
         self.features, self.hidden = net.features, net.head[:-1]
         self.blocks = [self.features[i:i + 4] for i in range(0, len(self.features), 4)]
         self.bf16 = False
+        self.fused = False
+        self.cache_folded = False
+        self._folded = {}  # (dtype, s2d) -> weights
+
+    @property
+    def dtype(self) -> torch.dtype:
+        return torch.bfloat16 if self.bf16 else torch.float32
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """SB3's entry: (N, 3, 64, 64) images scaled to [0, 1]."""
         x = x.contiguous(memory_format=torch.channels_last)
-        inference = not (self.training or torch.is_grad_enabled())
+        if not (self.training or torch.is_grad_enabled()):
+            return self.inference(x.to(self.dtype))
+        return self.train_features(x)
+
+    def prepare(self, obs: torch.Tensor) -> torch.Tensor:
+        """uint8 (N, 3, 64, 64) observations -> the first conv's input in one pass: channels-last, scaled
+        by 1/255, in the conv dtype; space-to-depth when fused. Same values as SB3's float divide would
+        give in this dtype, without its float copy."""
+        if fused.available():
+            return fused.images_to_nhwc(obs, self.dtype, 1 / 255, s2d=self.fused)
+        return obs.contiguous(memory_format=torch.channels_last).to(self.dtype).mul_(1 / 255)
+
+    def train_features(self, x: torch.Tensor) -> torch.Tensor:
+        """Training mode: batch statistics, running statistics updated (``x`` from forward or prepare)."""
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            for conv, bn, relu, pool in self.blocks:
-                if inference:
-                    x = relu(_max_pool_2x2(_conv_bn_eval(conv, bn, x)))
+            for i, (conv, bn, relu, pool) in enumerate(self.blocks):
+                if i == 0 and _is_s2d(x):
+                    y = F.conv2d(x, fused.s2d_weight(conv.weight), conv.bias)
                 else:
-                    x = relu(pool(bn(conv(x))))
+                    y = conv(x)
+                x = fused.bn_relu_pool(y, bn) if self.fused else relu(pool(bn(y)))
+        return self._dense(x)
+
+    @torch.no_grad()
+    def inference(self, x: torch.Tensor, folded: list | None = None) -> torch.Tensor:
+        """Inference mode whatever the module's mode: running statistics, folded into the convs
+        (``folded``: weights from :meth:`folded_weights`, e.g. taken before a training forward moved the
+        running statistics, as when another thread trains meanwhile)."""
+        pool_relu = fused.pool_relu if fused.available() else _pool_relu
+        if folded is None:
+            folded = self.folded_weights(s2d=_is_s2d(x))
+        for (weight, bias), (conv, _, _, _) in zip(folded, self.blocks):
+            x = pool_relu(F.conv2d(x, weight, bias, 1 if weight.shape[1] == 12 else conv.stride))
+        return self._dense(x)
+
+    def _dense(self, x: torch.Tensor) -> torch.Tensor:
         return self.hidden(x.float().permute(0, 2, 3, 1).flatten(1))
 
+    def folded_weights(self, s2d: bool = False) -> list[tuple[torch.Tensor, torch.Tensor]]:
+        """Each block's conv with batch norm's running statistics folded in, in the conv dtype (the first
+        as its space-to-depth kernel with ``s2d``)."""
+        key = (self.dtype, s2d)
+        if self.cache_folded and key in self._folded:
+            return self._folded[key]
+        with torch.no_grad():
+            folded = [_fold_bn(conv, bn) for conv, bn, _, _ in self.blocks]
+            if s2d:
+                folded[0] = (fused.s2d_weight(folded[0][0]), folded[0][1])
+            folded = [(w.to(self.dtype), b.to(self.dtype)) for w, b in folded]
+        if self.cache_folded:
+            self._folded[key] = folded
+        return folded
 
-def _conv_bn_eval(conv: nn.Conv2d, bn: nn.BatchNorm2d, x: torch.Tensor) -> torch.Tensor:
-    """bn(conv(x)) with batch norm's running statistics folded into the conv weights."""
+    def invalidate_folded(self) -> None:
+        self._folded.clear()
+
+
+def _is_s2d(x: torch.Tensor) -> bool:
+    return x.shape[1] == 12  # Table I's input has 3 channels; prepare() makes 12 of them when fused
+
+
+def _fold_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
+    """The weight and bias of the conv computing bn(conv(x)) with batch norm's running statistics."""
     scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
-    weight = conv.weight * scale.reshape(-1, 1, 1, 1)
-    return F.conv2d(x, weight, (conv.bias - bn.running_mean) * scale + bn.bias, conv.stride)
+    weight = (conv.weight * scale.reshape(-1, 1, 1, 1)).contiguous(memory_format=torch.channels_last)
+    return weight, (conv.bias - bn.running_mean) * scale + bn.bias
+
+
+def _pool_relu(x: torch.Tensor) -> torch.Tensor:
+    return torch.relu(_max_pool_2x2(x))
 
 
 def _max_pool_2x2(x: torch.Tensor) -> torch.Tensor:
@@ -65,7 +138,9 @@ def _max_pool_2x2(x: torch.Tensor) -> torch.Tensor:
 
 class TableICnnPolicy(CnnPolicy):
     """SB3's CnnPolicy with a cheap ``set_training_mode``: SB3 calls it several times per step, and
-    ``Module.train``'s recursive walk costs ~0.1 ms each time on a CPU. Same effect on the Q-network."""
+    ``Module.train``'s recursive walk (and ``Module.__setattr__``) costs ~0.1 ms each time on a CPU. Same
+    effect on the Q-network. With a fused extractor, greedy actions come from uint8 observations through
+    the fused input path instead of SB3's float copy and divide."""
 
     def set_training_mode(self, mode: bool) -> None:
         if self.training == mode and self.q_net.training == mode:
@@ -73,8 +148,14 @@ class TableICnnPolicy(CnnPolicy):
         if getattr(self, "_q_modules", None) is None:
             self._q_modules = list(self.q_net.modules())
         for module in self._q_modules:
-            module.training = mode
-        self.training = mode
+            module.__dict__["training"] = mode  # what Module.train sets, without __setattr__'s checks
+        self.__dict__["training"] = mode
+
+    def _predict(self, obs, deterministic: bool = True) -> torch.Tensor:
+        extractor = self.q_net.features_extractor
+        if not (getattr(extractor, "fused", False) and obs.dtype == torch.uint8):
+            return super()._predict(obs, deterministic)
+        return self.q_net.q_net(extractor.inference(extractor.prepare(obs))).argmax(dim=1).reshape(-1)
 
 
 def table_i_policy_kwargs() -> dict:
@@ -100,6 +181,9 @@ class DoubleDQN(DQN):
     ``target_cache``: keep Q_target(s') of every replay entry until the target network next changes (or the
     entry is overwritten), so each update evaluates the target network only on entries not seen since.
     It pays when the buffer is not much larger than the target interval (the paper: 500 and 500).
+    ``fused``: the training forward/backward runs batch norm, pool and relu as fused kernels (:mod:`.fused`).
+    ``td_thread``: the next-state evaluation (the double-Q target) runs on a second thread while the main
+    thread runs the training forward: they read the same weights, so the target is the same as in order.
     ``huber_delta``: the Huber loss threshold (keras-rl's ``delta_clip``).
     ``max_grad_norm=inf`` turns gradient clipping off.
 
@@ -109,18 +193,25 @@ class DoubleDQN(DQN):
 
     policy_aliases = {**DQN.policy_aliases, "CnnPolicy": TableICnnPolicy}
 
-    def __init__(self, *args, bf16: bool = False, target_cache: bool = False, huber_delta: float = 1.0, **kwargs):
-        self.bf16, self.target_cache, self.huber_delta = bf16, target_cache, huber_delta
+    def __init__(self, *args, bf16: bool = False, target_cache: bool = False, fused: bool = False,
+                 td_thread: bool = False, huber_delta: float = 1.0, **kwargs):
+        self.bf16, self.target_cache, self.fused, self.huber_delta = bf16, target_cache, fused, huber_delta
+        self._td_pool = ThreadPoolExecutor(1, thread_name_prefix="td-target") if td_thread else None
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:
         super()._setup_model()
         self.policy.to(memory_format=torch.channels_last)
         for net in (self.q_net, self.q_net_target):
-            if self.bf16 and not hasattr(net.features_extractor, "bf16"):
-                raise ValueError("bf16=True needs the TableIExtractor (table_i_policy_kwargs())")
-            if hasattr(net.features_extractor, "bf16"):
-                net.features_extractor.bf16 = self.bf16
+            extractor = net.features_extractor
+            if (self.bf16 or self.fused) and not isinstance(extractor, TableIExtractor):
+                raise ValueError("bf16 and fused need the TableIExtractor (table_i_policy_kwargs())")
+            if isinstance(extractor, TableIExtractor):
+                extractor.bf16, extractor.fused = self.bf16, self.fused
+        if isinstance(self.q_net_target.features_extractor, TableIExtractor):
+            self.q_net_target.features_extractor.cache_folded = True  # changes only where we invalidate it
+        if self.fused and not fused.available():
+            fused.build()  # raises the compiler's error
         if self.target_cache and self.n_envs != 1:
             raise ValueError("target_cache supports one env")
         if not self.policy.normalize_images:
@@ -131,7 +222,10 @@ class DoubleDQN(DQN):
         self._stats = torch.zeros(3)  # loss sum, mean-Q sum, updates
 
     def invalidate_target_cache(self) -> None:
+        """Forget what was computed from the target network: call after it changes (copy, load)."""
         self._tq_valid[:] = False
+        if isinstance(self.q_net_target.features_extractor, TableIExtractor):
+            self.q_net_target.features_extractor.invalidate_folded()
 
     def _on_step(self) -> None:
         super()._on_step()
@@ -143,33 +237,49 @@ class DoubleDQN(DQN):
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._tq_valid[pos] = False
 
-    def _q(self, net, obs: torch.Tensor) -> torch.Tensor:
-        """``net(obs)`` for uint8 observations, converted in one go to the conv input (channels-last,
-        scaled by 1/255, already bf16 when the convs run in bf16) instead of SB3's float copy and divide."""
-        x = obs.contiguous(memory_format=torch.channels_last)
-        x = x.to(torch.bfloat16 if self.bf16 else torch.float32).mul_(1 / 255)
-        return net.q_net(net.features_extractor(x))
+    def _q_train(self, obs: torch.Tensor) -> torch.Tensor:
+        """The online network's training forward on uint8 observations (batch statistics)."""
+        extractor = self.q_net.features_extractor
+        return self.q_net.q_net(extractor.train_features(extractor.prepare(obs)))
+
+    @torch.no_grad()
+    def _q_eval(self, net, obs: torch.Tensor, folded: list | None = None) -> torch.Tensor:
+        """``net``'s inference forward on uint8 observations (running statistics, whatever the mode)."""
+        extractor = net.features_extractor
+        return net.q_net(extractor.inference(extractor.prepare(obs), folded))
+
+    def _sample(self, inds: np.ndarray):
+        """``ReplayBuffer._get_samples(inds)`` (the same draws and values) without copying the images twice."""
+        buffer = self.replay_buffer
+        if self._vec_normalize_env is not None or buffer.optimize_memory_usage:
+            return buffer._get_samples(inds, env=self._vec_normalize_env)
+        envs = np.random.randint(0, high=buffer.n_envs, size=(len(inds),))
+        dones = buffer.dones[inds, envs] * (1 - buffer.timeouts[inds, envs])
+        return ReplayBufferSamples(
+            torch.from_numpy(buffer.observations[inds, envs]), torch.from_numpy(buffer.actions[inds, envs]),
+            torch.from_numpy(buffer.next_observations[inds, envs]), torch.from_numpy(dones.reshape(-1, 1)),
+            torch.from_numpy(buffer.rewards[inds, envs].reshape(-1, 1)))
 
     @torch.no_grad()
     def _cached_target_q(self, inds: np.ndarray) -> torch.Tensor:
         missing = np.unique(inds[~self._tq_valid[inds]])
         if missing.size:
             next_obs = torch.from_numpy(self.replay_buffer.next_observations[missing, 0])
-            self._tq[missing] = self._q(self.q_net_target, next_obs).float()
+            self._tq[missing] = self._q_eval(self.q_net_target, next_obs).float()
             self._tq_valid[missing] = True
         return self._tq[inds]
 
     @torch.no_grad()
     def td_target(self, next_obs: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor,
-                  next_q_target: torch.Tensor | None = None) -> torch.Tensor:
+                  next_q_target: torch.Tensor | None = None, folded: list | None = None) -> torch.Tensor:
         """r + gamma (1 - done) Q_target(s', argmax_a Q_online(s', a)), both networks in inference mode.
 
-        ``next_q_target``: Q_target(s', .) when already known (the target cache).
+        ``next_q_target``: Q_target(s', .) when already known (the target cache). ``folded``: the online
+        network's folded inference weights, when taken earlier (see ``td_thread``).
         """
-        self.policy.set_training_mode(False)
-        next_actions = self._q(self.q_net, next_obs).argmax(dim=1, keepdim=True)
+        next_actions = self._q_eval(self.q_net, next_obs, folded).argmax(dim=1, keepdim=True)
         if next_q_target is None:
-            next_q_target = self._q(self.q_net_target, next_obs)
+            next_q_target = self._q_eval(self.q_net_target, next_obs)
         next_q = next_q_target.float().gather(1, next_actions)
         return rewards + (1 - dones) * self.gamma * next_q
 
@@ -179,11 +289,20 @@ class DoubleDQN(DQN):
         for _ in range(gradient_steps):
             # the draw BaseBuffer.sample makes, keeping the indices for the target cache
             inds = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
-            batch = buffer._get_samples(inds, env=self._vec_normalize_env)
+            batch = self._sample(inds)
             cached = self._cached_target_q(inds) if self.target_cache else None
-            target = self.td_target(batch.next_observations, batch.rewards, batch.dones, cached)
+            # the online network's inference weights as they are now, before the training forward moves
+            # its running statistics (on another thread the target is then the same as in order)
+            folded = self.q_net.features_extractor.folded_weights(s2d=self.fused)
+            td_args = (batch.next_observations, batch.rewards, batch.dones, cached, folded)
+            if self._td_pool is not None:
+                pending = self._td_pool.submit(self.td_target, *td_args)
+            else:
+                target = self.td_target(*td_args)
             self.policy.set_training_mode(True)
-            q_all = self._q(self.q_net, batch.observations)
+            q_all = self._q_train(batch.observations)
+            if self._td_pool is not None:
+                target = pending.result()
             q = q_all.gather(1, batch.actions.long())
             loss = F.huber_loss(q, target, delta=self.huber_delta)
             self.policy.optimizer.zero_grad(set_to_none=True)

@@ -28,6 +28,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--threads", type=int, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
     parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
                         help="float32 convolutions even where the CPU has bf16")
+    parser.add_argument("--fused", action=argparse.BooleanOptionalAction, default=None,
+                        help="fused C++ kernels for batch norm + pool + relu in training (default: on for the "
+                             "paper preset where a compiler builds them, off otherwise)")
     parser.add_argument("--dataset", choices=("hpid", "synthetic"), default=None,
                         help="hpid (--hpid or $MJFRONTAL_HPID) or synthetic (the built-in procedural heads); "
                              "default: hpid when a path is set, else synthetic")
@@ -45,7 +48,8 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-             "backend": "backend", "seed": "seed", "shot": "shot", "threads": "torch_threads", "bf16": "bf16"}
+             "backend": "backend", "seed": "seed", "shot": "shot", "threads": "torch_threads", "bf16": "bf16",
+             "fused": "fused"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:

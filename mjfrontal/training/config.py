@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import torch
 
+from ..agents import fused as fused_kernels
 from ..envs.backends import BACKENDS
 from ..envs.reward import VARIANTS
 
@@ -61,9 +62,17 @@ class DQNConfig:
     # torch_threads: 1 -- a batch-32 update of this small network gains ~1.3x from a second thread on an
     # idle CPU, but loses 3-100x when another process holds a core (every parallel op then waits for a
     # descheduled thread), as on a shared machine.
+    # fused: batch norm, pool and relu of the training forward/backward as one C++ kernel each way
+    # (mjfrontal.agents.fused, compiled on first use); None means where a compiler builds it. The same
+    # function float rounding aside, so it is off by default to keep the shipped default-preset runs
+    # reproducible to the digit, and on (auto) for the paper preset, whose 800k steps it is for.
     bf16: bool | None = None
     torch_threads: int | None = None
     target_cache: bool | None = None
+    fused: bool | None = False
+    # td_thread: the double-Q target's next-state evaluation on a second thread beside the training
+    # forward (the same target either way); pays on a machine with a second core free for it.
+    td_thread: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "shot", tuple(float(v) for v in self.shot))  # a JSON list reads back as a tuple
@@ -105,7 +114,8 @@ class DQNConfig:
             bf16=bf16_supported() if self.bf16 is None else self.bf16,
             torch_threads=self.torch_threads or 1,
             target_cache=(self.buffer_size <= 16 * self.target_update_interval if self.target_cache is None
-                          else self.target_cache))
+                          else self.target_cache),
+            fused=fused_kernels.available() if self.fused is None else self.fused)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
@@ -124,7 +134,7 @@ PAPER = DQNConfig(
     learning_starts=500, train_freq=1, gradient_steps=1, target_update_interval=500,
     bootstrap_on_truncation=False, huber_delta=1.0, learning_rate=5e-5, rmsprop_alpha=0.9, rmsprop_eps=1e-7,
     max_grad_norm=None, gamma=0.95, bn_momentum=0.01, exploration_initial_eps=1.0, exploration_final_eps=0.1,
-    exploration_steps=900_000, eval_every=100_000, eval_episodes=500, seed=1)
+    exploration_steps=900_000, eval_every=100_000, eval_episodes=500, seed=1, fused=None, td_thread=True)
 
 # A first run on a CPU laptop (75k steps, ~15 min here at 87 steps/s): a replay pool 20x the paper's, a 5x
 # learning rate, exploration over the whole run, time limits bootstrapped (the state does not show the step

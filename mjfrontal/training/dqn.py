@@ -27,6 +27,7 @@ from torch import nn
 from tqdm.auto import tqdm
 
 from ..agents.dqn import DoubleDQN, table_i_policy_kwargs, to_table_i
+from ..agents.fused.optim import FusedRMSprop
 from ..agents.policies import QNetworkAgent
 from ..envs.frontal_shot import FrontalShotEnv
 from ..evaluation.protocol import evaluate
@@ -37,7 +38,7 @@ from .weights import rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
 RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpoints", "torch_threads", "bf16",
-                     "target_cache")
+                     "target_cache", "fused", "td_thread")
 
 
 def make_env(config: DQNConfig, faces) -> VecTransposeImage:
@@ -49,7 +50,7 @@ def make_env(config: DQNConfig, faces) -> VecTransposeImage:
 def make_model(config: DQNConfig, env) -> DoubleDQN:
     """The SB3 DoubleDQN for a resolved ``config`` (seeded: the same config gives the same initial network)."""
     policy_kwargs = table_i_policy_kwargs() | {
-        "optimizer_class": torch.optim.RMSprop,
+        "optimizer_class": FusedRMSprop if config.fused else torch.optim.RMSprop,
         "optimizer_kwargs": {"alpha": config.rmsprop_alpha, "eps": config.rmsprop_eps,
                              "momentum": config.rmsprop_momentum, "centered": config.rmsprop_centered,
                              "foreach": True}}
@@ -62,7 +63,8 @@ def make_model(config: DQNConfig, env) -> DoubleDQN:
         exploration_initial_eps=config.exploration_initial_eps, exploration_final_eps=config.exploration_final_eps,
         max_grad_norm=math.inf if config.max_grad_norm is None else config.max_grad_norm,
         policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
-        bf16=bool(config.bf16), target_cache=bool(config.target_cache), huber_delta=config.huber_delta)
+        bf16=bool(config.bf16), target_cache=bool(config.target_cache), fused=bool(config.fused),
+        td_thread=config.td_thread, huber_delta=config.huber_delta)
     for module in model.policy.modules():
         if isinstance(module, nn.BatchNorm2d):
             module.momentum = config.bn_momentum

@@ -1,0 +1,179 @@
+"""Fused CPU kernels for the tail of a Table I conv block, relu(max_pool_2x2(batch_norm(conv))).
+
+torch runs batch norm, max-pool and relu as separate passes, and its channels-last bfloat16 kernels for the
+first two are slow on a CPU: on the paper preset's batch of 32 they cost more than the convolutions. Here
+each direction is one pass over the conv output (``block.cpp``). The library is compiled on first use with
+the machine's C++ compiler into the cache folder and loaded with ctypes; ``available()`` says whether that
+worked, and callers fall back to torch's modules when it did not.
+"""
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+from functools import lru_cache
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+
+from ...data.cache import cache_root
+
+SOURCE = Path(__file__).with_name("block.cpp")
+FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC", "-std=c++17"]
+ABI_VERSION = 7
+
+
+class KernelBuildError(RuntimeError):
+    pass
+
+
+def _cpu_flags() -> str:
+    try:
+        with open("/proc/cpuinfo") as f:
+            return next((line for line in f if line.startswith("flags")), "")
+    except OSError:
+        return platform.processor()
+
+
+def build(cache_dir: str | os.PathLike | None = None) -> Path:
+    """Compile ``block.cpp`` (once per source, compiler, flags and CPU) and return the library's path."""
+    compiler = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")
+    if compiler is None:
+        raise KernelBuildError("no C++ compiler found (set $CXX, or install g++)")
+    source = SOURCE.read_bytes()
+    key = hashlib.sha256(b"\0".join([source, compiler.encode(), " ".join(FLAGS).encode(),
+                                     _cpu_flags().encode()])).hexdigest()[:16]
+    folder = cache_root(cache_dir) / "kernels"
+    lib = folder / f"block-{key}.so"
+    if lib.is_file():
+        return lib
+    folder.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=folder) as tmp:  # concurrent builders each rename a complete file
+        out = Path(tmp) / lib.name
+        try:
+            result = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", str(out)], capture_output=True, text=True)
+        except OSError as e:
+            raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
+        if result.returncode != 0:
+            raise KernelBuildError(f"{compiler} failed on {SOURCE}:\n{result.stderr[-2000:]}")
+        os.replace(out, lib)
+    return lib
+
+
+@lru_cache(maxsize=None)
+def _library() -> ctypes.CDLL:
+    lib = ctypes.CDLL(str(build()))
+    if lib.mjf_abi_version() != ABI_VERSION:
+        raise KernelBuildError(f"kernel ABI {lib.mjf_abi_version()} != {ABI_VERSION}")
+    return lib
+
+
+def available() -> bool:
+    """The kernels built and loaded on this machine."""
+    try:
+        _library()
+    except (KernelBuildError, OSError):
+        return False
+    return True
+
+
+_SUFFIX = {torch.float32: "f32", torch.bfloat16: "bf16"}
+_INT = ctypes.c_int
+
+
+def _ptr(t: torch.Tensor) -> ctypes.c_void_p:
+    return ctypes.c_void_p(t.data_ptr())
+
+
+def _nhwc(x: torch.Tensor) -> torch.Tensor:
+    if x.dtype not in _SUFFIX:
+        raise TypeError(f"fused kernels take float32 or bfloat16 maps, not {x.dtype}")
+    return x.contiguous(memory_format=torch.channels_last)
+
+
+def _pooled_like(y: torch.Tensor) -> torch.Tensor:
+    n, c, h, w = y.shape
+    return torch.empty((n, c, h // 2, w // 2), dtype=y.dtype, memory_format=torch.channels_last)
+
+
+class _BNReluPool(torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, y, gamma, beta, eps):
+        y = _nhwc(y)
+        n, c, h, w = y.shape
+        out = _pooled_like(y)
+        mean, var, invstd = torch.empty(c), torch.empty(c), torch.empty(c)
+        gamma, beta = gamma.detach().float().contiguous(), beta.detach().float().contiguous()
+        getattr(_library(), f"mjf_forward_train_{_SUFFIX[y.dtype]}")(
+            _ptr(y), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(beta), ctypes.c_float(eps),
+            _ptr(out), _ptr(mean), _ptr(var), _ptr(invstd))
+        ctx.save_for_backward(y, gamma, beta, mean, invstd)
+        ctx.mark_non_differentiable(mean, var)
+        return out, mean, var
+
+    @staticmethod
+    def backward(ctx, gout, _gmean, _gvar):
+        y, gamma, beta, mean, invstd = ctx.saved_tensors
+        gout = _nhwc(gout.to(y.dtype))
+        n, c, h, w = y.shape
+        dy = torch.empty_like(y, memory_format=torch.channels_last)
+        dgamma, dbeta = torch.empty(c), torch.empty(c)
+        getattr(_library(), f"mjf_backward_train_{_SUFFIX[y.dtype]}")(
+            _ptr(y), _ptr(gout), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(beta), _ptr(mean),
+            _ptr(invstd), _ptr(dy), _ptr(dgamma), _ptr(dbeta))
+        return dy, dgamma, dbeta, None
+
+
+def bn_relu_pool(y: torch.Tensor, bn: torch.nn.BatchNorm2d) -> torch.Tensor:
+    """``relu(max_pool2d(bn(y), 2))`` for a module in training mode, with the running statistics updated
+    the way torch updates them (momentum, unbiased variance). Channels-last output, in ``y``'s dtype."""
+    out, mean, var = _BNReluPool.apply(y, bn.weight, bn.bias, bn.eps)
+    if bn.track_running_stats:
+        with torch.no_grad():
+            m = y.numel() // y.shape[1]
+            bn.num_batches_tracked.add_(1)
+            bn.running_mean.lerp_(mean, bn.momentum)
+            bn.running_var.lerp_(var * (m / max(m - 1, 1)), bn.momentum)
+    return out
+
+
+def pool_relu(y: torch.Tensor) -> torch.Tensor:
+    """``relu(max_pool2d(y, 2))`` (inference, no autograd), channels-last."""
+    y = _nhwc(y)
+    n, c, h, w = y.shape
+    out = _pooled_like(y)
+    getattr(_library(), f"mjf_pool_relu_{_SUFFIX[y.dtype]}")(_ptr(y), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(out))
+    return out
+
+
+def images_to_nhwc(x: torch.Tensor, dtype: torch.dtype, scale: float, s2d: bool = False) -> torch.Tensor:
+    """uint8 (N, 3, H, W) images -> ``x.to(dtype) * scale`` in channels-last memory, in one pass.
+
+    ``s2d``: space-to-depth by 2, giving (N, 12, H/2, W/2) with channel (2a + b) * 3 + c holding pixel
+    (2i + a, 2j + b) of colour c (see :func:`s2d_weight`)."""
+    if x.dtype != torch.uint8 or x.dim() != 4 or x.shape[1] != 3 or (s2d and (x.shape[2] % 2 or x.shape[3] % 2)):
+        raise TypeError(f"expected uint8 (N, 3, H, W) images{' with even H and W' if s2d else ''}, "
+                        f"got {x.dtype} {tuple(x.shape)}")
+    x = x.contiguous()
+    n, c, h, w = x.shape
+    shape = (n, 12, h // 2, w // 2) if s2d else (n, c, h, w)
+    out = torch.empty(shape, dtype=dtype, memory_format=torch.channels_last)
+    getattr(_library(), f"mjf_images_to_{'s2d' if s2d else 'nhwc'}_{_SUFFIX[dtype]}")(
+        _ptr(x), _INT(n), _INT(c), _INT(h), _INT(w), ctypes.c_float(scale), _ptr(out))
+    return out
+
+
+def s2d_weight(weight: torch.Tensor) -> torch.Tensor:
+    """A (O, 3, 5, 5) stride-2 kernel as the (O, 12, 3, 3) stride-1 kernel of the space-to-depth input:
+    zero-pad to 6x6, then kernel row 2p + a, column 2q + b becomes tap (p, q) of channel (2a + b) * 3 + c.
+    Differentiable, so the gradient reaches the original weight."""
+    o, c, kh, kw = weight.shape
+    if (c, kh, kw) != (3, 5, 5):
+        raise ValueError(f"s2d_weight expects a (O, 3, 5, 5) kernel, got {tuple(weight.shape)}")
+    w = F.pad(weight, (0, 1, 0, 1)).reshape(o, c, 3, 2, 3, 2)  # [o, c, p, a, q, b]
+    return w.permute(0, 3, 5, 1, 2, 4).reshape(o, 12, 3, 3).contiguous(memory_format=torch.channels_last)

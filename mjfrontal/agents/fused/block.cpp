@@ -1,0 +1,317 @@
+// The tail of a Table I conv block, relu(max_pool_2x2(batch_norm(y))), fused into single passes over the
+// conv output y. y is channels-last (N, H, W, C) contiguous, bfloat16 (stored as uint16) or float32.
+// Pooling floors odd sizes, as Keras and torch do; batch-norm statistics still cover every position.
+// Plain C ABI, loaded with ctypes: no torch headers, so it builds in about a second.
+#include <cmath>
+#include <cstdint>
+#include <cstring>
+#include <type_traits>
+#include <vector>
+
+namespace {
+
+inline float load(const float* __restrict__ p, long i) { return p[i]; }
+inline float load(const uint16_t* p, long i) {
+    uint32_t bits = uint32_t(p[i]) << 16;
+    float f;
+    std::memcpy(&f, &bits, 4);
+    return f;
+}
+inline void store(float* __restrict__ p, long i, float v) { p[i] = v; }
+inline void store(uint16_t* p, long i, float v) {  // round to nearest even, as torch does; NaN stays NaN
+    uint32_t bits;
+    std::memcpy(&bits, &v, 4);
+    const uint32_t rounded = (bits + 0x7fffu + ((bits >> 16) & 1u)) >> 16;
+    p[i] = uint16_t((bits & 0x7fffffffu) > 0x7f800000u ? (bits >> 16) | 0x40u : rounded);
+}
+
+// Per-channel mean and biased variance of y: float sums per image row, added up in double.
+template <int C, typename T>
+void moments(const T* __restrict__ y, long rows, int width, double* __restrict__ mean, double* __restrict__ var) {
+    double s[C] = {}, q[C] = {};
+    for (long r = 0; r < rows; ++r) {
+        float rs[C] = {}, rq[C] = {};
+        const T* row = y + r * width * C;
+        for (int w = 0; w < width; ++w)
+            #pragma omp simd
+            for (int c = 0; c < C; ++c) {
+                const float v = load(row, w * C + c);
+                rs[c] += v;
+                rq[c] += v * v;
+            }
+        for (int c = 0; c < C; ++c) { s[c] += rs[c]; q[c] += rq[c]; }
+    }
+    const double m = double(rows) * width;
+    for (int c = 0; c < C; ++c) {
+        mean[c] = s[c] / m;
+        var[c] = q[c] / m - mean[c] * mean[c];
+        if (var[c] < 0) var[c] = 0;
+    }
+}
+
+// One 2x2 pooling window of a channels-last map: pointers to its four slots, row-major (torch's order).
+template <int C, typename T>
+struct Window {
+    const T* slot[4];
+    Window(const T* y, int n, int i, int j, int H, int W) {
+        slot[0] = y + ((long(n) * H + 2 * i) * W + 2 * j) * C;
+        slot[1] = slot[0] + C;
+        slot[2] = slot[0] + long(W) * C;
+        slot[3] = slot[2] + C;
+    }
+};
+
+// The batch-normalised maximum of a window in channel c, and which slot holds it as one-hot weights. Ties
+// go to the first slot, as in torch's max_pool2d; forward and backward run this same code, so they agree.
+// Selects, not branches: the slot is random, and mispredicted branches cost more than the arithmetic.
+struct Max4 {
+    float best, hot[4];
+};
+
+template <int C, typename T>
+inline Max4 window_max(const Window<C, T>& w, int c, float scale, float shift) {
+    const float v0 = load(w.slot[0], c) * scale + shift, v1 = load(w.slot[1], c) * scale + shift;
+    const float v2 = load(w.slot[2], c) * scale + shift, v3 = load(w.slot[3], c) * scale + shift;
+    const float m01 = v1 > v0 ? v1 : v0, m23 = v3 > v2 ? v3 : v2;
+    const float hi01 = v1 > v0 ? 1.0f : 0.0f, hi23 = v3 > v2 ? 1.0f : 0.0f, low = m23 > m01 ? 1.0f : 0.0f;
+    return {m23 > m01 ? m23 : m01,
+            {(1 - low) * (1 - hi01), (1 - low) * hi01, low * (1 - hi23), low * hi23}};
+}
+
+struct Affine {  // per-channel batch norm of the current batch: scale y + shift
+    std::vector<float> scale, shift;
+};
+
+template <int C>
+Affine batch_affine(const float* gamma, const float* beta, const float* mean, const float* invstd) {
+    Affine f{std::vector<float>(C), std::vector<float>(C)};
+    for (int c = 0; c < C; ++c) {
+        f.scale[c] = gamma[c] * invstd[c];
+        f.shift[c] = beta[c] - mean[c] * f.scale[c];
+    }
+    return f;
+}
+
+// Training forward: batch statistics, normalise, pool, relu.
+template <int C, typename T>
+void forward_train(const T* __restrict__ y, int N, int H, int W, const float* gamma, const float* beta, float eps,
+                   T* __restrict__ out, float* mean_out, float* var_out, float* invstd_out) {
+    double mean[C], var[C];
+    moments<C>(y, long(N) * H, W, mean, var);
+    for (int c = 0; c < C; ++c) {
+        mean_out[c] = float(mean[c]);
+        var_out[c] = float(var[c]);
+        invstd_out[c] = float(1.0 / std::sqrt(var[c] + eps));
+    }
+    const Affine f = batch_affine<C>(gamma, beta, mean_out, invstd_out);
+    const float* __restrict__ scale = f.scale.data();
+    const float* __restrict__ shift = f.shift.data();
+    const int Ho = H / 2, Wo = W / 2;
+    for (int n = 0; n < N; ++n)
+        for (int i = 0; i < Ho; ++i)
+            for (int j = 0; j < Wo; ++j) {
+                const Window<C, T> w(y, n, i, j, H, W);
+                T* o = out + ((long(n) * Ho + i) * Wo + j) * C;
+                #pragma omp simd
+                for (int c = 0; c < C; ++c) {
+                    const float best = window_max(w, c, scale[c], shift[c]).best;
+                    store(o, c, best > 0 ? best : 0.0f);
+                }
+            }
+}
+
+// Training backward. gout is the gradient of the pooled output; writes dy (every position of y) and the
+// gradients of gamma and beta. With g the gradient reaching the kept maxima (zero where relu cut it),
+//   dbeta = sum g,  dgamma = sum g xhat,  dy = gamma invstd (g_full - dbeta / M - xhat dgamma / M),
+// where g_full is g put back in its window slot and M counts every position of the channel.
+template <int C, typename T>
+void backward_train(const T* __restrict__ y, const T* __restrict__ gout, int N, int H, int W, const float* gamma,
+                    const float* beta, const float* mean, const float* invstd, T* __restrict__ dy,
+                    float* dgamma, float* dbeta) {
+    const int Ho = H / 2, Wo = W / 2;
+    const Affine f = batch_affine<C>(gamma, beta, mean, invstd);
+    const float* __restrict__ scale = f.scale.data();
+    const float* __restrict__ shift = f.shift.data();
+    double sg[C] = {}, sgy[C] = {};
+    for (int n = 0; n < N; ++n)
+        for (int i = 0; i < Ho; ++i) {
+            float rg[C] = {}, rgy[C] = {};  // sums of g and of g y_kept over one pooled row
+            for (int j = 0; j < Wo; ++j) {
+                const Window<C, T> w(y, n, i, j, H, W);
+                const T* go = gout + ((long(n) * Ho + i) * Wo + j) * C;
+                #pragma omp simd
+                for (int c = 0; c < C; ++c) {
+                    const Max4 m = window_max(w, c, scale[c], shift[c]);
+                    const float g = m.best > 0 ? load(go, c) : 0.0f;
+                    const float kept = m.hot[0] * load(w.slot[0], c) + m.hot[1] * load(w.slot[1], c) +
+                                       m.hot[2] * load(w.slot[2], c) + m.hot[3] * load(w.slot[3], c);
+                    rg[c] += g;
+                    rgy[c] += g * kept;
+                }
+            }
+            for (int c = 0; c < C; ++c) { sg[c] += rg[c]; sgy[c] += rgy[c]; }
+        }
+    const double M = double(N) * H * W;
+    float k[C], a[C], b[C];  // dy = k g_full + a + b y
+    for (int c = 0; c < C; ++c) {
+        const double sgx = (sgy[c] - mean[c] * sg[c]) * invstd[c];  // sum g xhat
+        dbeta[c] = float(sg[c]);
+        dgamma[c] = float(sgx);
+        k[c] = gamma[c] * invstd[c];
+        b[c] = -k[c] * float(sgx / M) * invstd[c];
+        a[c] = -k[c] * float(sg[c] / M) - b[c] * mean[c];
+    }
+    for (int n = 0; n < N; ++n)
+        for (int i = 0; i < Ho; ++i)
+            for (int j = 0; j < Wo; ++j) {
+                const Window<C, T> w(y, n, i, j, H, W);
+                const T* go = gout + ((long(n) * Ho + i) * Wo + j) * C;
+                T* __restrict__ d0 = dy + (w.slot[0] - y);
+                T* __restrict__ d1 = d0 + C;
+                T* __restrict__ d2 = d0 + long(W) * C;
+                T* __restrict__ d3 = d2 + C;
+                #pragma omp simd
+                for (int c = 0; c < C; ++c) {
+                    const Max4 m = window_max(w, c, scale[c], shift[c]);
+                    const float g = m.best > 0 ? k[c] * load(go, c) : 0.0f;
+                    store(d0, c, a[c] + b[c] * load(w.slot[0], c) + m.hot[0] * g);
+                    store(d1, c, a[c] + b[c] * load(w.slot[1], c) + m.hot[1] * g);
+                    store(d2, c, a[c] + b[c] * load(w.slot[2], c) + m.hot[2] * g);
+                    store(d3, c, a[c] + b[c] * load(w.slot[3], c) + m.hot[3] * g);
+                }
+            }
+    // an odd last row or column is not pooled: only the statistics reach it
+    for (int n = 0; n < N; ++n)
+        for (int h = 0; h < H; ++h)
+            for (int x = (h < 2 * Ho ? 2 * Wo : 0); x < W; ++x) {
+                const long p = ((long(n) * H + h) * W + x) * C;
+                for (int c = 0; c < C; ++c) store(dy, p + c, a[c] + b[c] * load(y, p + c));
+            }
+}
+
+// Inference: relu(max_pool_2x2(y)) of a map whose batch norm is already folded into the conv.
+template <int C, typename T>
+void pool_relu(const T* __restrict__ y, int N, int H, int W, T* __restrict__ out) {
+    const int Ho = H / 2, Wo = W / 2;
+    for (int n = 0; n < N; ++n)
+        for (int i = 0; i < Ho; ++i)
+            for (int j = 0; j < Wo; ++j) {
+                const Window<C, T> w(y, n, i, j, H, W);
+                T* o = out + ((long(n) * Ho + i) * Wo + j) * C;
+                #pragma omp simd
+                for (int c = 0; c < C; ++c) {
+                    const float best = window_max(w, c, 1.0f, 0.0f).best;
+                    store(o, c, best > 0 ? best : 0.0f);
+                }
+            }
+}
+
+// uint8 NCHW images -> NHWC (channels-last) T, times scale: one pass instead of a layout copy, a dtype
+// copy and a multiply. Rounds like torch's x.to(T) * scale (the product taken in float).
+template <int C, typename T>
+void images_to_nhwc(const uint8_t* __restrict__ x, int N, int H, int W, float scale, T* __restrict__ out) {
+    const long plane = long(H) * W;
+    for (int n = 0; n < N; ++n) {
+        const uint8_t* __restrict__ img = x + n * C * plane;
+        T* __restrict__ o = out + n * C * plane;
+        #pragma omp simd
+        for (long p = 0; p < plane; ++p)
+            for (int c = 0; c < C; ++c) store(o, p * C + c, float(img[c * plane + p]) * scale);
+    }
+}
+
+// The same, space-to-depth by 2: out (N, H/2, W/2, 12) with channel (2 a + b) 3 + c holding pixel
+// (2 i + a, 2 j + b) of colour c. A 5x5 stride-2 convolution of the image is a 3x3 stride-1 convolution
+// of this (see s2d_weight in dqn.py), which oneDNN runs ~1.5x faster: 12 input channels suit AMX, 3 do not.
+template <typename T>
+void images_to_s2d(const uint8_t* __restrict__ x, int N, int H, int W, float scale, T* __restrict__ out) {
+    const long plane = long(H) * W;
+    const int Ho = H / 2, Wo = W / 2;
+    for (int n = 0; n < N; ++n) {
+        const uint8_t* __restrict__ img = x + n * 3 * plane;
+        T* __restrict__ o = out + long(n) * Ho * Wo * 12;
+        for (int i = 0; i < Ho; ++i)
+            for (int j = 0; j < Wo; ++j) {
+                T* __restrict__ px = o + (long(i) * Wo + j) * 12;
+                for (int a = 0; a < 2; ++a)
+                    for (int b = 0; b < 2; ++b)
+                        for (int c = 0; c < 3; ++c)
+                            store(px, (2 * a + b) * 3 + c, float(img[c * plane + long(2 * i + a) * W + 2 * j + b]) * scale);
+            }
+    }
+}
+
+// Channel counts are compile-time so the inner loops vectorise; Table I has 16, 32 and 64.
+template <typename F>
+bool dispatch(int C, F&& f) {
+    switch (C) {
+        case 16: f(std::integral_constant<int, 16>{}); return true;
+        case 32: f(std::integral_constant<int, 32>{}); return true;
+        case 64: f(std::integral_constant<int, 64>{}); return true;
+        default: return false;
+    }
+}
+
+}  // namespace
+
+extern "C" {
+
+int mjf_abi_version() { return 7; }
+int mjf_supports_channels(int C) { return dispatch(C, [](auto) {}); }
+
+#define MJF_ENTRY_POINTS(SUFFIX, T)                                                                           \
+    void mjf_forward_train_##SUFFIX(const T* y, int N, int H, int W, int C, const float* gamma,              \
+                                    const float* beta, float eps, T* out, float* mean, float* var,           \
+                                    float* invstd) {                                                         \
+        dispatch(C, [&](auto c) {                                                                            \
+            forward_train<decltype(c)::value>(y, N, H, W, gamma, beta, eps, out, mean, var, invstd);         \
+        });                                                                                                  \
+    }                                                                                                        \
+    void mjf_backward_train_##SUFFIX(const T* y, const T* gout, int N, int H, int W, int C,                  \
+                                     const float* gamma, const float* beta, const float* mean,               \
+                                     const float* invstd, T* dy, float* dgamma, float* dbeta) {              \
+        dispatch(C, [&](auto c) {                                                                            \
+            backward_train<decltype(c)::value>(y, gout, N, H, W, gamma, beta, mean, invstd, dy, dgamma,      \
+                                               dbeta);                                                       \
+        });                                                                                                  \
+    }                                                                                                        \
+    void mjf_pool_relu_##SUFFIX(const T* y, int N, int H, int W, int C, T* out) {                            \
+        dispatch(C, [&](auto c) { pool_relu<decltype(c)::value>(y, N, H, W, out); });                        \
+    }
+
+MJF_ENTRY_POINTS(f32, float)
+MJF_ENTRY_POINTS(bf16, uint16_t)
+
+// torch.optim.RMSprop's step (no momentum, not centered, no weight decay) over `count` float32 tensors,
+// each given by its parameter, gradient and square-average buffers of `sizes[t]` elements, with the
+// same operations in the same order as torch's loop (1 - alpha is passed in, rounded from double as torch does).
+void mjf_rmsprop_step(int count, float* const* params, const float* const* grads, float* const* square_avgs,
+                      const long* sizes, float lr, float alpha, float one_minus_alpha, float eps) {
+    for (int t = 0; t < count; ++t) {
+        float* __restrict__ p = params[t];
+        const float* __restrict__ g = grads[t];
+        float* __restrict__ sa = square_avgs[t];
+        #pragma omp simd
+        for (long i = 0; i < sizes[t]; ++i) {
+            const float avg2 = std::fma(one_minus_alpha * g[i], g[i], sa[i] * alpha);  // torch's addcmul is an fma
+            sa[i] = avg2;
+            p[i] = p[i] + -lr * g[i] / (std::sqrt(avg2) + eps);
+        }
+    }
+}
+
+// RGB images only (C = 3); returns 0 for any other channel count.
+int mjf_images_to_nhwc_f32(const uint8_t* x, int N, int C, int H, int W, float scale, float* out) {
+    return C == 3 ? (images_to_nhwc<3>(x, N, H, W, scale, out), 1) : 0;
+}
+int mjf_images_to_nhwc_bf16(const uint8_t* x, int N, int C, int H, int W, float scale, uint16_t* out) {
+    return C == 3 ? (images_to_nhwc<3>(x, N, H, W, scale, out), 1) : 0;
+}
+int mjf_images_to_s2d_f32(const uint8_t* x, int N, int C, int H, int W, float scale, float* out) {
+    return C == 3 && H % 2 == 0 && W % 2 == 0 ? (images_to_s2d(x, N, H, W, scale, out), 1) : 0;
+}
+int mjf_images_to_s2d_bf16(const uint8_t* x, int N, int C, int H, int W, float scale, uint16_t* out) {
+    return C == 3 && H % 2 == 0 && W % 2 == 0 ? (images_to_s2d(x, N, H, W, scale, out), 1) : 0;
+}
+
+}  // extern "C"

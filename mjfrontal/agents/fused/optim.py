@@ -1,0 +1,55 @@
+"""RMSprop whose step is one call into the fused kernel library instead of ~6 torch ops per tensor.
+
+On a CPU torch's foreach RMSprop still launches a kernel per tensor and op: for the Table I network (18
+tensors, 70k values) that is ~0.3-0.5 ms a step, more than the arithmetic. The state dict is torch's
+(``step``, ``square_avg``), so checkpoints move freely between this and ``torch.optim.RMSprop``.
+"""
+from __future__ import annotations
+
+import ctypes
+
+import torch
+
+from . import _library, available
+
+
+def _dense(t: torch.Tensor) -> bool:
+    return t.is_contiguous() or t.is_contiguous(memory_format=torch.channels_last)
+
+
+class FusedRMSprop(torch.optim.RMSprop):
+    """``torch.optim.RMSprop``; the step runs in the kernel library when it can (float32 dense tensors, no
+    momentum, not centered, no weight decay, not maximize), else torch's own step. Same operations in the
+    same order; the results differ from torch's in the last bit about once in 10^5 values, because torch's
+    vectorised sqrt (SLEEF, 0.5001 ulp) is not always correctly rounded and the C library's is."""
+
+    @torch.no_grad()
+    def step(self, closure=None):
+        if closure is not None or not available():
+            return super().step(closure)
+        for group in self.param_groups:
+            if (group["momentum"] or group["centered"] or group["weight_decay"] or group["maximize"]
+                    or group.get("differentiable")):
+                return super().step()
+        for group in self.param_groups:
+            params = [p for p in group["params"] if p.grad is not None]
+            if not all(p.dtype == torch.float32 and p.grad.dtype == torch.float32 and _dense(p) for p in params):
+                return super().step()
+            # the kernel walks parameter and gradient in memory order: give each gradient its parameter's layout
+            grads = [p.grad if p.grad.stride() == p.stride() else torch.empty_like(p).copy_(p.grad) for p in params]
+            for p in params:
+                state = self.state[p]
+                if not state:
+                    state["step"] = torch.zeros((), dtype=torch.float32)
+                    state["square_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            square_avgs = [self.state[p]["square_avg"] for p in params]
+            n = len(params)
+            pointers = lambda ts: (ctypes.c_void_p * n)(*[t.data_ptr() for t in ts])
+            _library().mjf_rmsprop_step(
+                ctypes.c_int(n), pointers(params), pointers(grads), pointers(square_avgs),
+                (ctypes.c_long * n)(*[p.numel() for p in params]), ctypes.c_float(group["lr"]),
+                ctypes.c_float(group["alpha"]), ctypes.c_float(1 - group["alpha"]), ctypes.c_float(group["eps"]))
+            torch._foreach_add_([self.state[p]["step"] for p in params], 1.0)
+            # written outside torch: tell autograd and the caches keyed on tensor versions
+            torch.autograd.graph.increment_version(params + square_avgs)
+        return None
