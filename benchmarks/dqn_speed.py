@@ -1,6 +1,8 @@
 """DQN training speed on this CPU, in one run: plain SB3 DQN with the Table I network (float32, NCHW, as one
-would write it) against our DoubleDQN (channels-last, bf16 where the CPU has it, the target cache), on the
-paper preset (buffer 500, batch 32, target every 500 steps).
+would write it) against our DoubleDQN (channels-last, bf16 where the CPU has it, the target cache, then the
+fused kernels of mjfrontal.agents.fused and the second thread for the next-state evaluation), on the paper
+preset (buffer 500, batch 32, target every 500 steps). "thr" is torch's intra-op threads; the td thread is
+one more thread of its own.
 
   update: ms per gradient update (batch sampling included)
   step:   ms per training env step = epsilon-greedy action (eps fixed at 0.5) + lookup env step + replay
@@ -9,6 +11,9 @@ paper preset (buffer 500, batch 32, target every 500 steps).
 Repeats interleave the variants (the machine may be shared) and report the median and the best.
 
     python benchmarks/dqn_speed.py --hpid ../shared/hpid [--repeats 5] [--threads 1 2]
+
+The machine's speed drifts (a shared host: the same code measured 7 and 12 ms a step an hour apart here), so
+only the ratios within one run compare.
 """
 from __future__ import annotations
 
@@ -67,14 +72,16 @@ def main():
     parser.add_argument("--repeats", type=int, default=5)
     parser.add_argument("--updates", type=int, default=100, help="updates timed per repeat")
     parser.add_argument("--steps", type=int, default=200, help="training env steps timed per repeat")
-    parser.add_argument("--threads", type=int, nargs="+", default=[1, 2])
+    parser.add_argument("--threads", type=int, nargs="+", default=[1])
     args = parser.parse_args()
     faces = load_faces(hpid=args.hpid, cache_dir=args.cache_dir, progress=False)
     bf16 = bf16_supported()
     variants = {"SB3 DQN, fp32 NCHW": dict(plain=True),
-                "DoubleDQN, fp32 channels-last": dict(bf16=False, target_cache=False),
-                "DoubleDQN, bf16 channels-last": dict(bf16=bf16, target_cache=False),
-                "DoubleDQN, bf16 + target cache": dict(bf16=bf16, target_cache=True)}
+                "DoubleDQN, fp32 channels-last": dict(bf16=False, target_cache=False, fused=False, td_thread=False),
+                "DoubleDQN, bf16 channels-last": dict(bf16=bf16, target_cache=False, fused=False, td_thread=False),
+                "DoubleDQN, bf16 + target cache": dict(bf16=bf16, target_cache=True, fused=False, td_thread=False),
+                "  + fused kernels": dict(bf16=bf16, target_cache=True, fused=True, td_thread=False),
+                "  + td thread (paper preset)": dict(bf16=bf16, target_cache=True, fused=True, td_thread=True)}
     models = {}
     for threads in args.threads:
         for name, opts in variants.items():

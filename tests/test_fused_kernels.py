@@ -177,7 +177,7 @@ def test_fused_training_learns_and_keeps_the_target_consistent(faces):
     # the target's cached folded weights equal a fresh fold of the target network
     buffer = model.replay_buffer
     inds = np.arange(8)
-    model.invalidate_target_cache()
+    model.invalidate_caches()
     cached = model._cached_target_q(inds)
     extractor = model.q_net_target.features_extractor
     extractor.cache_folded = False

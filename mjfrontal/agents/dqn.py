@@ -6,6 +6,7 @@ the update itself in training mode, so batch norm behaves as it did for the auth
 """
 from __future__ import annotations
 
+import sys
 from concurrent.futures import ThreadPoolExecutor
 
 import numpy as np
@@ -208,8 +209,9 @@ class DoubleDQN(DQN):
                 raise ValueError("bf16 and fused need the TableIExtractor (table_i_policy_kwargs())")
             if isinstance(extractor, TableIExtractor):
                 extractor.bf16, extractor.fused = self.bf16, self.fused
-        if isinstance(self.q_net_target.features_extractor, TableIExtractor):
-            self.q_net_target.features_extractor.cache_folded = True  # changes only where we invalidate it
+        for net in (self.q_net, self.q_net_target):  # both change only where invalidate_caches is called
+            if isinstance(net.features_extractor, TableIExtractor):
+                net.features_extractor.cache_folded = True
         if self.fused and not fused.available():
             fused.build()  # raises the compiler's error
         if self.target_cache and self.n_envs != 1:
@@ -221,16 +223,24 @@ class DoubleDQN(DQN):
         self._tq_valid = np.zeros(n, dtype=bool)
         self._stats = torch.zeros(3)  # loss sum, mean-Q sum, updates
 
-    def invalidate_target_cache(self) -> None:
-        """Forget what was computed from the target network: call after it changes (copy, load)."""
-        self._tq_valid[:] = False
-        if isinstance(self.q_net_target.features_extractor, TableIExtractor):
-            self.q_net_target.features_extractor.invalidate_folded()
+    def invalidate_caches(self, online: bool = True, target: bool = True) -> None:
+        """Forget what was computed from a network's weights: call after they change (the optimizer step,
+        the target copy, a load). The folded inference weights are kept between such changes."""
+        nets = [net for net, flag in ((self.q_net, online), (self.q_net_target, target)) if flag]
+        if target:
+            self._tq_valid[:] = False
+        for net in nets:
+            if isinstance(net.features_extractor, TableIExtractor):
+                net.features_extractor.invalidate_folded()
+
+    def set_parameters(self, *args, **kwargs) -> None:
+        super().set_parameters(*args, **kwargs)
+        self.invalidate_caches()
 
     def _on_step(self) -> None:
         super()._on_step()
         if self._n_calls % max(self.target_update_interval // self.n_envs, 1) == 0:
-            self.invalidate_target_cache()  # the target network was just updated
+            self.invalidate_caches(online=False)  # the target network was just updated
 
     def _store_transition(self, replay_buffer, buffer_action, new_obs, reward, dones, infos) -> None:
         pos = replay_buffer.pos
@@ -284,6 +294,18 @@ class DoubleDQN(DQN):
         return rewards + (1 - dones) * self.gamma * next_q
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
+        if self._td_pool is None:
+            return self._train(gradient_steps, batch_size)
+        # Both threads run short torch ops that drop the GIL only inside their kernels: with Python's
+        # default 5 ms switch interval the waiting thread stalls, and the overlap is lost.
+        saved = sys.getswitchinterval()
+        sys.setswitchinterval(1e-5)
+        try:
+            return self._train(gradient_steps, batch_size)
+        finally:
+            sys.setswitchinterval(saved)
+
+    def _train(self, gradient_steps: int, batch_size: int) -> None:
         self._update_learning_rate(self.policy.optimizer)
         buffer = self.replay_buffer
         for _ in range(gradient_steps):
@@ -310,6 +332,7 @@ class DoubleDQN(DQN):
             if np.isfinite(self.max_grad_norm):
                 nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()
+            self.invalidate_caches(target=False)
             with torch.no_grad():
                 self._stats += torch.stack([loss.detach(), q_all.detach().max(dim=1).values.mean(),
                                             torch.ones(())])

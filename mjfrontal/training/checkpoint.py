@@ -181,8 +181,8 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     model._episode_num = state["episodes"]
     model.exploration_rate = state["exploration_rate"]
     model._current_progress_remaining = state["progress_remaining"]
-    if hasattr(model, "invalidate_target_cache"):
-        model.invalidate_target_cache()
+    if hasattr(model, "invalidate_caches"):
+        model.invalidate_caches()
     if state.get("train_stats") is not None:
         model._stats[:] = torch.tensor(state["train_stats"])
 

@@ -227,18 +227,23 @@ template <typename T>
 void images_to_s2d(const uint8_t* __restrict__ x, int N, int H, int W, float scale, T* __restrict__ out) {
     const long plane = long(H) * W;
     const int Ho = H / 2, Wo = W / 2;
-    for (int n = 0; n < N; ++n) {
-        const uint8_t* __restrict__ img = x + n * 3 * plane;
-        T* __restrict__ o = out + long(n) * Ho * Wo * 12;
+    for (int n = 0; n < N; ++n)
         for (int i = 0; i < Ho; ++i)
-            for (int j = 0; j < Wo; ++j) {
-                T* __restrict__ px = o + (long(i) * Wo + j) * 12;
-                for (int a = 0; a < 2; ++a)
-                    for (int b = 0; b < 2; ++b)
-                        for (int c = 0; c < 3; ++c)
-                            store(px, (2 * a + b) * 3 + c, float(img[c * plane + long(2 * i + a) * W + 2 * j + b]) * scale);
+            for (int a = 0; a < 2; ++a) {  // source row 2i + a fills channels 6a .. 6a + 5 of output row i
+                const uint8_t* __restrict__ r0 = x + n * 3 * plane + long(2 * i + a) * W;
+                const uint8_t* __restrict__ r1 = r0 + plane;
+                const uint8_t* __restrict__ r2 = r1 + plane;
+                T* __restrict__ o = out + (long(n) * Ho + i) * Wo * 12 + 6 * a;
+                #pragma omp simd
+                for (int j = 0; j < Wo; ++j) {
+                    store(o, j * 12 + 0, float(r0[2 * j]) * scale);
+                    store(o, j * 12 + 1, float(r1[2 * j]) * scale);
+                    store(o, j * 12 + 2, float(r2[2 * j]) * scale);
+                    store(o, j * 12 + 3, float(r0[2 * j + 1]) * scale);
+                    store(o, j * 12 + 4, float(r1[2 * j + 1]) * scale);
+                    store(o, j * 12 + 5, float(r2[2 * j + 1]) * scale);
+                }
             }
-    }
 }
 
 // Channel counts are compile-time so the inner loops vectorise; Table I has 16, 32 and 64.
