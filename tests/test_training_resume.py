@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 from safetensors.torch import load_file
 
+from mjfrontal.agents import fused
 from mjfrontal.training import get_preset, list_checkpoints, train_dqn
 from mjfrontal.training.checkpoint import FILES, read_state
 
@@ -25,9 +26,12 @@ def _rows(path):
         return list(csv.DictReader(f))
 
 
-def test_resumed_run_equals_uninterrupted(faces, tmp_path):
+@pytest.mark.parametrize("speed", [
+    {}, pytest.param({"fused": True, "td_thread": True}, id="fused",
+                     marks=pytest.mark.skipif(not fused.available(), reason="no C++ compiler for the kernels"))])
+def test_resumed_run_equals_uninterrupted(faces, tmp_path, speed):
     # float32, no target cache: bit-for-bit reproducible, so the two runs can be compared exactly
-    config = get_preset("smoke", bf16=False, target_cache=False, torch_threads=1)
+    config = get_preset("smoke", bf16=False, target_cache=False, torch_threads=1, **speed)
     whole = train_dqn(config, faces, tmp_path / "whole", progress=False)
     train_dqn(config.replace(total_steps=200), faces, tmp_path / "split", progress=False)
     split = train_dqn(config, faces, tmp_path / "split", resume=True, progress=False)

@@ -35,13 +35,15 @@ class FusedRMSprop(torch.optim.RMSprop):
             params = [p for p in group["params"] if p.grad is not None]
             if not all(p.dtype == torch.float32 and p.grad.dtype == torch.float32 and _dense(p) for p in params):
                 return super().step()
-            # the kernel walks parameter and gradient in memory order: give each gradient its parameter's layout
+            # the kernel walks parameter, gradient and state in memory order: all in the parameter's layout
             grads = [p.grad if p.grad.stride() == p.stride() else torch.empty_like(p).copy_(p.grad) for p in params]
             for p in params:
                 state = self.state[p]
                 if not state:
                     state["step"] = torch.zeros((), dtype=torch.float32)
                     state["square_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+                elif state["square_avg"].stride() != p.stride():  # e.g. loaded from a contiguous checkpoint
+                    state["square_avg"] = torch.empty_like(p).copy_(state["square_avg"])
             square_avgs = [self.state[p]["square_avg"] for p in params]
             n = len(params)
             pointers = lambda ts: (ctypes.c_void_p * n)(*[t.data_ptr() for t in ts])
