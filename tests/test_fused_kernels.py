@@ -50,6 +50,15 @@ def test_bn_relu_pool_matches_torch_float32(c, h):
     assert int(bn.num_batches_tracked) == 1
 
 
+def test_unsupported_maps_are_refused():
+    with pytest.raises(ValueError, match="16, 32 and 64 channels, not 8"):
+        fused.pool_relu(torch.zeros(1, 8, 4, 4))
+    with pytest.raises(TypeError, match="float32 or bfloat16"):
+        fused.pool_relu(torch.zeros(1, 16, 4, 4, dtype=torch.float64))
+    with pytest.raises(ValueError, match="momentum"):
+        fused.bn_relu_pool(torch.zeros(2, 16, 4, 4), nn.BatchNorm2d(16, momentum=None))
+
+
 def test_bn_relu_pool_bfloat16_is_as_close_as_torch_autocast():
     ref_bn, bn = _bn(16, 1), _bn(16, 1)
     y = torch.randn(32, 16, 30, 30).contiguous(memory_format=torch.channels_last)

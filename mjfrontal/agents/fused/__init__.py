@@ -91,8 +91,11 @@ def _ptr(t: torch.Tensor) -> ctypes.c_void_p:
 
 
 def _nhwc(x: torch.Tensor) -> torch.Tensor:
-    if x.dtype not in _SUFFIX:
-        raise TypeError(f"fused kernels take float32 or bfloat16 maps, not {x.dtype}")
+    """``x`` as the kernels take it: a channels-last (N, C, H, W) float32/bfloat16 map of a supported C."""
+    if x.dtype not in _SUFFIX or x.dim() != 4:
+        raise TypeError(f"fused kernels take (N, C, H, W) float32 or bfloat16 maps, not {x.dtype} {tuple(x.shape)}")
+    if not _library().mjf_supports_channels(_INT(x.shape[1])):
+        raise ValueError(f"fused kernels are built for Table I's 16, 32 and 64 channels, not {x.shape[1]}")
     return x.contiguous(memory_format=torch.channels_last)
 
 
@@ -132,6 +135,8 @@ class _BNReluPool(torch.autograd.Function):
 def bn_relu_pool(y: torch.Tensor, bn: torch.nn.BatchNorm2d) -> torch.Tensor:
     """``relu(max_pool2d(bn(y), 2))`` for a module in training mode, with the running statistics updated
     the way torch updates them (momentum, unbiased variance). Channels-last output, in ``y``'s dtype."""
+    if not bn.affine or (bn.track_running_stats and bn.momentum is None):
+        raise ValueError("bn_relu_pool needs an affine BatchNorm2d with a momentum (not a cumulative average)")
     out, mean, var = _BNReluPool.apply(y, bn.weight, bn.bias, bn.eps)
     if bn.track_running_stats:
         with torch.no_grad():
