@@ -199,3 +199,16 @@ def test_build_error_names_the_compiler(tmp_path, monkeypatch):
     with pytest.raises(fused.KernelBuildError, match="no-such-compiler"):
         fused.build(cache_dir=tmp_path)
     assert not list((tmp_path / "kernels").glob("*.so")), "nothing half-written"
+
+
+def test_sb3_save_and_load_with_the_td_thread(faces, tmp_path):
+    """SB3's own zip format (not ours: runs use safetensors checkpoints) still works with the thread pool."""
+    model, env = _smoke_model(faces, td_thread=True)
+    try:
+        model.learn(150)
+        model.save(tmp_path / "sb3.zip")
+        loaded = type(model).load(tmp_path / "sb3.zip", env=env, fused=True, td_thread=True)
+    finally:
+        env.close()
+    for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values()):
+        assert torch.equal(a, b), name

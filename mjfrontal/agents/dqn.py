@@ -233,6 +233,9 @@ class DoubleDQN(DQN):
             if isinstance(net.features_extractor, TableIExtractor):
                 net.features_extractor.invalidate_folded()
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "_td_pool"]  # a thread pool does not pickle (SB3's save)
+
     def set_parameters(self, *args, **kwargs) -> None:
         super().set_parameters(*args, **kwargs)
         self.invalidate_caches()
