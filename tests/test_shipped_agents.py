@@ -13,6 +13,7 @@ MODELS = Path(__file__).resolve().parents[1] / "models"
 # file, data, backend, (train reward, tilt, pan), (test reward, tilt, pan)
 SHIPPED = [
     ("dqn-default-hpid.safetensors", "hpid", "lookup", (16.97, 0.36, 0.33), (13.11, 5.91, 1.29)),
+    ("dqn-paper-hpid.safetensors", "hpid", "lookup", (15.20, 3.27, 4.65), (8.43, 13.68, 3.30)),
     ("dqn-default-synthetic.safetensors", "synthetic", "lookup", (17.02, 0.12, 0.18), (13.51, 4.38, 1.71)),
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 import matplotlib
+import matplotlib.ticker
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
@@ -32,6 +33,7 @@ def learning_curves(log_csv: str | os.PathLike, out_png: str | os.PathLike, wind
             ax.plot(step[ok][window - 1:], smooth, lw=1.8, color="tab:blue", label=f"mean of {window} episodes")
             ax.legend(loc="lower right")
         ax.set_xlabel("training step")
+        ax.xaxis.set_major_formatter(matplotlib.ticker.EngFormatter(sep=""))  # 200k, not 200000
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
     fig.suptitle(f"D-RL learning curves ({Path(log_csv).parent.name})")
