@@ -92,20 +92,10 @@ Affine batch_affine(const float* gamma, const float* beta, const float* mean, co
     return f;
 }
 
-// Training forward: batch statistics, normalise, pool, relu.
+// relu(max_pool_2x2(scale y + shift)), per channel.
 template <int C, typename T>
-void forward_train(const T* __restrict__ y, int N, int H, int W, const float* gamma, const float* beta, float eps,
-                   T* __restrict__ out, float* mean_out, float* var_out, float* invstd_out) {
-    double mean[C], var[C];
-    moments<C>(y, long(N) * H, W, mean, var);
-    for (int c = 0; c < C; ++c) {
-        mean_out[c] = float(mean[c]);
-        var_out[c] = float(var[c]);
-        invstd_out[c] = float(1.0 / std::sqrt(var[c] + eps));
-    }
-    const Affine f = batch_affine<C>(gamma, beta, mean_out, invstd_out);
-    const float* __restrict__ scale = f.scale.data();
-    const float* __restrict__ shift = f.shift.data();
+void affine_pool_relu(const T* __restrict__ y, int N, int H, int W, const float* __restrict__ scale,
+                      const float* __restrict__ shift, T* __restrict__ out) {
     const int Ho = H / 2, Wo = W / 2;
     for (int n = 0; n < N; ++n)
         for (int i = 0; i < Ho; ++i)
@@ -118,6 +108,21 @@ void forward_train(const T* __restrict__ y, int N, int H, int W, const float* ga
                     store(o, c, best > 0 ? best : 0.0f);
                 }
             }
+}
+
+// Training forward: batch statistics, normalise, pool, relu.
+template <int C, typename T>
+void forward_train(const T* __restrict__ y, int N, int H, int W, const float* gamma, const float* beta, float eps,
+                   T* __restrict__ out, float* mean_out, float* var_out, float* invstd_out) {
+    double mean[C], var[C];
+    moments<C>(y, long(N) * H, W, mean, var);
+    for (int c = 0; c < C; ++c) {
+        mean_out[c] = float(mean[c]);
+        var_out[c] = float(var[c]);
+        invstd_out[c] = float(1.0 / std::sqrt(var[c] + eps));
+    }
+    const Affine f = batch_affine<C>(gamma, beta, mean_out, invstd_out);
+    affine_pool_relu<C>(y, N, H, W, f.scale.data(), f.shift.data(), out);
 }
 
 // Training backward. gout is the gradient of the pooled output; writes dy (every position of y) and the
@@ -192,18 +197,9 @@ void backward_train(const T* __restrict__ y, const T* __restrict__ gout, int N, 
 // Inference: relu(max_pool_2x2(y)) of a map whose batch norm is already folded into the conv.
 template <int C, typename T>
 void pool_relu(const T* __restrict__ y, int N, int H, int W, T* __restrict__ out) {
-    const int Ho = H / 2, Wo = W / 2;
-    for (int n = 0; n < N; ++n)
-        for (int i = 0; i < Ho; ++i)
-            for (int j = 0; j < Wo; ++j) {
-                const Window<C, T> w(y, n, i, j, H, W);
-                T* o = out + ((long(n) * Ho + i) * Wo + j) * C;
-                #pragma omp simd
-                for (int c = 0; c < C; ++c) {
-                    const float best = window_max(w, c, 1.0f, 0.0f).best;
-                    store(o, c, best > 0 ? best : 0.0f);
-                }
-            }
+    float scale[C], shift[C];
+    for (int c = 0; c < C; ++c) { scale[c] = 1.0f; shift[c] = 0.0f; }  // exact: 1 y + 0 is y
+    affine_pool_relu<C>(y, N, H, W, scale, shift, out);
 }
 
 // uint8 NCHW images -> NHWC (channels-last) T, times scale: one pass instead of a layout copy, a dtype
