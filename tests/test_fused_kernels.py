@@ -1,5 +1,6 @@
 """The fused CPU kernels (mjfrontal.agents.fused) against torch's own modules, and the fused DQN update."""
 import copy
+import os
 
 import numpy as np
 import pytest
@@ -14,7 +15,9 @@ from mjfrontal.agents.fused.optim import FusedRMSprop
 from mjfrontal.training.config import get_preset
 from mjfrontal.training.dqn import make_env, make_model
 
-pytestmark = pytest.mark.skipif(not fused.available(), reason="no C++ compiler built the fused kernels")
+# a user without a C++ compiler skips these; CI has one, so there a failed build fails them
+NO_KERNELS = not fused.available() and os.environ.get("CI") != "true"
+pytestmark = pytest.mark.skipif(NO_KERNELS, reason="no C++ compiler built the fused kernels")
 
 SHAPES = [(16, 30), (32, 13), (64, 4), (32, 15)]  # Table I's conv outputs, and an odd size
 

@@ -1,6 +1,7 @@
 """Resuming: a resumed run continues exactly where the uninterrupted one was, also after a SIGKILL."""
 import csv
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -28,7 +29,7 @@ def _rows(path):
 
 @pytest.mark.parametrize("speed", [
     {}, pytest.param({"fused": True, "td_thread": True}, id="fused",
-                     marks=pytest.mark.skipif(not fused.available(), reason="no C++ compiler for the kernels"))])
+                     marks=pytest.mark.skipif(not fused.available() and os.environ.get("CI") != "true", reason="no C++ compiler for the kernels"))])
 def test_resumed_run_equals_uninterrupted(faces, tmp_path, speed):
     # float32, no target cache: bit-for-bit reproducible, so the two runs can be compared exactly
     config = get_preset("smoke", bf16=False, target_cache=False, torch_threads=1, **speed)
