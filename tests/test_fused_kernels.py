@@ -10,8 +10,9 @@ from gymnasium import spaces
 from torch import nn
 
 from mjfrontal.agents import fused
-from mjfrontal.agents.dqn import TableIExtractor
+from mjfrontal.agents.dqn import TableIExtractor, _fold_bn
 from mjfrontal.agents.fused.optim import FusedRMSprop
+from mjfrontal.agents.fused.training import ConvBlocksTraining, DenseTraining
 from mjfrontal.training.config import get_preset
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -153,6 +154,64 @@ def test_fused_extractor_is_the_same_network():
         torch.testing.assert_close(b, a)
     torch.testing.assert_close(fast.inference(fast.prepare(obs)), plain.inference(plain.prepare(obs)),
                                rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_conv_weights_fold_batch_norm_as_torch_does(dtype):
+    space = spaces.Box(0, 255, (3, 64, 64), np.uint8)
+    torch.manual_seed(0)
+    extractor = TableIExtractor(space).to(memory_format=torch.channels_last)
+    for i, (conv, bn, _, _) in enumerate(extractor.blocks):
+        bn.load_state_dict(_bn(bn.num_features, i).state_dict())
+        s2d = i == 0
+        w, b = fused.conv_weights(conv, dtype, s2d=s2d, bn=bn)
+        with torch.no_grad():
+            w_ref, b_ref = _fold_bn(conv, bn)
+            w_ref = fused.s2d_weight(w_ref) if s2d else w_ref
+        # torch's vectorised sqrt (SLEEF, 0.5001 ulp) may round the scale differently: a last bit at most
+        for ours, theirs in ((w, w_ref.to(dtype)), (b, b_ref.to(dtype))):
+            torch.testing.assert_close(ours, theirs, rtol=2 * torch.finfo(dtype).eps, atol=0)
+            assert (ours != theirs).float().mean() < 0.05  # here: one channel of 64 in the last block
+        assert w.is_contiguous(memory_format=torch.channels_last)
+        w, b = fused.conv_weights(conv, dtype, s2d=s2d)  # no batch norm: the conv's own weights
+        with torch.no_grad():
+            assert torch.equal(w, (fused.s2d_weight(conv.weight) if s2d else conv.weight).to(dtype))
+            assert torch.equal(b, conv.bias.to(dtype))
+    with pytest.raises(ValueError, match=r"\(O, 3, 5, 5\).*\(32, 16, 3, 3\)"):
+        fused.conv_weights(extractor.blocks[1][0], dtype, s2d=True)
+
+
+def test_training_without_autograd_is_autograd_bit_for_bit(faces):
+    """DoubleDQN's fused update (conv and dense stacks outside autograd, weight gradients on the td
+    thread) against autograd through the fused extractor: the same loss, gradients and running statistics."""
+    model, env = _smoke_model(faces, td_thread=True)
+    try:
+        model.learn(model.learning_starts + 5)
+    finally:
+        env.close()
+    reference = copy.deepcopy(model.policy)
+    inds = np.arange(32)
+    batch = model._sample(inds)
+    actions, target = batch.actions.long(), batch.rewards + 0.5  # any target will do
+    model.policy.optimizer.zero_grad(set_to_none=True)
+    q_all = model._q_train(batch.observations)
+    model._conv_training.commit_running_stats()
+    loss = model._fused_backward(q_all, actions, target)
+
+    extractor = reference.q_net.features_extractor
+    reference.set_training_mode(True)
+    q_ref = reference.q_net.q_net(extractor.train_features(extractor.prepare(batch.observations)))
+    loss_ref = F.huber_loss(q_ref.gather(1, actions), target, delta=model.huber_delta)
+    loss_ref.backward()
+    assert torch.equal(q_all, q_ref.detach()) and torch.equal(loss, loss_ref.detach())
+    for (name, p), q in zip(reference.q_net.named_parameters(), model.q_net.parameters()):
+        assert torch.equal(q.grad, p.grad), name
+    for (name, a), b in zip(reference.q_net.named_buffers(), model.q_net.buffers()):
+        assert torch.equal(a, b), name
+    with pytest.raises(RuntimeError, match="backward needs a forward"):
+        model._conv_training.backward(torch.zeros(model._conv_training.saved_shape))
+    with pytest.raises(ValueError, match="Linear, ReLU"):
+        DenseTraining([nn.Linear(4, 4), nn.Linear(4, 2)])
 
 
 def _smoke_model(faces, **overrides):

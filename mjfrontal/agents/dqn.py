@@ -20,6 +20,7 @@ from stable_baselines3.dqn.policies import CnnPolicy
 from torch import nn
 
 from . import fused
+from .fused.training import ConvBlocksTraining, DenseTraining
 from .network import TableINet
 
 
@@ -100,11 +101,15 @@ class TableIExtractor(BaseFeaturesExtractor):
         key = (self.dtype, s2d)
         if self.cache_folded and key in self._folded:
             return self._folded[key]
-        with torch.no_grad():
-            folded = [_fold_bn(conv, bn) for conv, bn, _, _ in self.blocks]
-            if s2d:
-                folded[0] = (fused.s2d_weight(folded[0][0]), folded[0][1])
-            folded = [(w.to(self.dtype), b.to(self.dtype)) for w, b in folded]
+        if self.fused:  # one C pass; torch's fold below stays the unfused path's, to the bit
+            folded = [fused.conv_weights(conv, self.dtype, s2d=s2d and i == 0, bn=bn)
+                      for i, (conv, bn, _, _) in enumerate(self.blocks)]
+        else:
+            with torch.no_grad():
+                folded = [_fold_bn(conv, bn) for conv, bn, _, _ in self.blocks]
+                if s2d:
+                    folded[0] = (fused.s2d_weight(folded[0][0]), folded[0][1])
+                folded = [(w.to(self.dtype), b.to(self.dtype)) for w, b in folded]
         if self.cache_folded:
             self._folded[key] = folded
         return folded
@@ -182,7 +187,9 @@ class DoubleDQN(DQN):
     ``target_cache``: keep Q_target(s') of every replay entry until the target network next changes (or the
     entry is overwritten), so each update evaluates the target network only on entries not seen since.
     It pays when the buffer is not much larger than the target interval (the paper: 500 and 500).
-    ``fused``: the training forward/backward runs batch norm, pool and relu as fused kernels (:mod:`.fused`).
+    ``fused``: the update runs outside autograd (:mod:`.fused.training`, autograd's own formulas, the same
+    gradients to the bit) with batch norm, pool and relu as fused kernels (:mod:`.fused`); with ``td_thread``
+    the conv weight gradients run on the second thread while the input gradients go down the network.
     ``td_thread``: the next-state evaluation (the double-Q target) runs on a second thread while the main
     thread runs the training forward: they read the same weights, so the target is the same as in order.
     ``huber_delta``: the Huber loss threshold (keras-rl's ``delta_clip``).
@@ -214,6 +221,11 @@ class DoubleDQN(DQN):
                 net.features_extractor.cache_folded = True
         if self.fused and not fused.available():
             fused.build()  # raises the compiler's error
+        extractor = self.q_net.features_extractor
+        self._conv_training = self._dense_training = None
+        if self.fused:
+            self._conv_training = ConvBlocksTraining(extractor.blocks, extractor.dtype, s2d=True)
+            self._dense_training = DenseTraining([*extractor.hidden, *self.q_net.q_net])
         if self.target_cache and self.n_envs != 1:
             raise ValueError("target_cache supports one env")
         if not self.policy.normalize_images:
@@ -234,7 +246,8 @@ class DoubleDQN(DQN):
                 net.features_extractor.invalidate_folded()
 
     def _excluded_save_params(self) -> list[str]:
-        return [*super()._excluded_save_params(), "_td_pool"]  # a thread pool does not pickle (SB3's save)
+        # a thread pool does not pickle (SB3's save); the conv trainer holds the policy's modules
+        return [*super()._excluded_save_params(), "_td_pool", "_conv_training", "_dense_training"]
 
     def set_parameters(self, *args, **kwargs) -> None:
         super().set_parameters(*args, **kwargs)
@@ -251,10 +264,26 @@ class DoubleDQN(DQN):
         self._tq_valid[pos] = False
 
     def _q_train(self, obs: torch.Tensor) -> torch.Tensor:
-        """The online network's training forward on uint8 observations (batch statistics)."""
+        """The online network's training forward on uint8 observations (batch statistics). With ``fused``
+        it runs outside autograd (fused.training) and :meth:`_fused_backward` gives the gradients."""
         extractor = self.q_net.features_extractor
-        return self.q_net.q_net(extractor.train_features(extractor.prepare(obs)))
+        x = extractor.prepare(obs)
+        if self._conv_training is None:
+            return self.q_net.q_net(extractor.train_features(x))
+        maps = self._conv_training.forward(x)
+        return self._dense_training.forward(maps.float().permute(0, 2, 3, 1).flatten(1))  # as TableIExtractor._dense
 
+    @torch.no_grad()
+    def _fused_backward(self, q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+        """The loss of the fused forward and every parameter's gradient: autograd's backward formulas
+        for the Huber loss and the gather, then the dense and conv stacks'."""
+        q = q_all.gather(1, actions)
+        loss = F.huber_loss(q, target, delta=self.huber_delta)
+        grad_q = torch.ops.aten.huber_loss_backward(torch.ones_like(loss), q, target, 1, self.huber_delta)  # 1: mean
+        grad = self._dense_training.backward(torch.zeros_like(q_all).scatter_add_(1, actions, grad_q))
+        n, c, h, w = self._conv_training.saved_shape
+        self._conv_training.backward(grad.reshape(n, h, w, c).permute(0, 3, 1, 2), pool=self._td_pool)
+        return loss
     @torch.no_grad()
     def _q_eval(self, net, obs: torch.Tensor, folded: list | None = None) -> torch.Tensor:
         """``net``'s inference forward on uint8 observations (running statistics, whatever the mode)."""
@@ -308,6 +337,12 @@ class DoubleDQN(DQN):
         finally:
             sys.setswitchinterval(saved)
 
+    def _td_job(self, inds: np.ndarray, batch, folded: list | None) -> torch.Tensor:
+        cached = self._cached_target_q(inds) if self.target_cache else None
+        if folded is None:
+            folded = self.q_net.features_extractor.folded_weights(s2d=self.fused)
+        return self.td_target(batch.next_observations, batch.rewards, batch.dones, cached, folded)
+
     def _train(self, gradient_steps: int, batch_size: int) -> None:
         self._update_learning_rate(self.policy.optimizer)
         buffer = self.replay_buffer
@@ -315,23 +350,25 @@ class DoubleDQN(DQN):
             # the draw BaseBuffer.sample makes, keeping the indices for the target cache
             inds = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
             batch = self._sample(inds)
-            cached = self._cached_target_q(inds) if self.target_cache else None
-            # the online network's inference weights as they are now, before the training forward moves
-            # its running statistics (on another thread the target is then the same as in order)
-            folded = self.q_net.features_extractor.folded_weights(s2d=self.fused)
-            td_args = (batch.next_observations, batch.rewards, batch.dones, cached, folded)
-            if self._td_pool is not None:
-                pending = self._td_pool.submit(self.td_target, *td_args)
+            # The target needs the online network's inference weights as they are before this update's
+            # training forward moves its running statistics. The fused forward leaves them for
+            # commit_running_stats, so the target job folds them itself; otherwise fold them now.
+            folded = None if self.fused else self.q_net.features_extractor.folded_weights()
+            if self._td_pool is not None:  # on another thread, the target is then the same as in order
+                pending = self._td_pool.submit(self._td_job, inds, batch, folded)
             else:
-                target = self.td_target(*td_args)
+                target = self._td_job(inds, batch, folded)
             self.policy.set_training_mode(True)
             q_all = self._q_train(batch.observations)
             if self._td_pool is not None:
                 target = pending.result()
-            q = q_all.gather(1, batch.actions.long())
-            loss = F.huber_loss(q, target, delta=self.huber_delta)
             self.policy.optimizer.zero_grad(set_to_none=True)
-            loss.backward()
+            if self.fused:
+                self._conv_training.commit_running_stats()
+                loss = self._fused_backward(q_all, batch.actions.long(), target)
+            else:
+                loss = F.huber_loss(q_all.gather(1, batch.actions.long()), target, delta=self.huber_delta)
+                loss.backward()
             if np.isfinite(self.max_grad_norm):
                 nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
             self.policy.optimizer.step()

@@ -25,7 +25,7 @@ from ...data.cache import cache_root
 
 SOURCE = Path(__file__).with_name("block.cpp")
 FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC", "-std=c++17"]
-ABI_VERSION = 7
+ABI_VERSION = 8
 
 
 class KernelBuildError(RuntimeError):
@@ -104,46 +104,71 @@ def _pooled_like(y: torch.Tensor) -> torch.Tensor:
     return torch.empty((n, c, h // 2, w // 2), dtype=y.dtype, memory_format=torch.channels_last)
 
 
+def bn_pool_relu_forward(y: torch.Tensor, gamma: torch.Tensor, beta: torch.Tensor, eps: float):
+    """Training forward of relu(max_pool2d(batch_norm(y), 2)) with batch statistics: (out, slots, mean,
+    var, invstd), var biased; ``slots`` is what :func:`bn_pool_relu_backward` needs of each pooled value."""
+    y = _nhwc(y)
+    n, c, h, w = y.shape
+    out = _pooled_like(y)
+    slots = torch.empty(out.shape, dtype=torch.int16, memory_format=torch.channels_last)
+    mean, var, invstd = torch.empty(c), torch.empty(c), torch.empty(c)
+    gamma, beta = gamma.detach().float().contiguous(), beta.detach().float().contiguous()
+    getattr(_library(), f"mjf_forward_train_{_SUFFIX[y.dtype]}")(
+        _ptr(y), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(beta), ctypes.c_float(eps),
+        _ptr(out), _ptr(mean), _ptr(var), _ptr(invstd), _ptr(slots))
+    return out, slots, mean, var, invstd
+
+
+def bn_pool_relu_backward(y: torch.Tensor, gout: torch.Tensor, slots: torch.Tensor, gamma: torch.Tensor,
+                          mean: torch.Tensor, invstd: torch.Tensor):
+    """The gradients (dy, dgamma, dbeta) of :func:`bn_pool_relu_forward` for ``gout``, the pooled output's."""
+    gout = _nhwc(gout.to(y.dtype))
+    n, c, h, w = y.shape
+    dy = torch.empty_like(y, memory_format=torch.channels_last)
+    dgamma, dbeta = torch.empty(c), torch.empty(c)
+    gamma = gamma.detach().float().contiguous()
+    getattr(_library(), f"mjf_backward_train_{_SUFFIX[y.dtype]}")(
+        _ptr(y), _ptr(gout), _ptr(slots), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(mean),
+        _ptr(invstd), _ptr(dy), _ptr(dgamma), _ptr(dbeta))
+    return dy, dgamma, dbeta
+
+
 class _BNReluPool(torch.autograd.Function):
     @staticmethod
     def forward(ctx, y, gamma, beta, eps):
         y = _nhwc(y)
-        n, c, h, w = y.shape
-        out = _pooled_like(y)
-        mean, var, invstd = torch.empty(c), torch.empty(c), torch.empty(c)
-        gamma, beta = gamma.detach().float().contiguous(), beta.detach().float().contiguous()
-        getattr(_library(), f"mjf_forward_train_{_SUFFIX[y.dtype]}")(
-            _ptr(y), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(beta), ctypes.c_float(eps),
-            _ptr(out), _ptr(mean), _ptr(var), _ptr(invstd))
-        ctx.save_for_backward(y, gamma, beta, mean, invstd)
+        out, slots, mean, var, invstd = bn_pool_relu_forward(y, gamma, beta, eps)
+        ctx.save_for_backward(y, slots, gamma, mean, invstd)
         ctx.mark_non_differentiable(mean, var)
         return out, mean, var
 
     @staticmethod
     def backward(ctx, gout, _gmean, _gvar):
-        y, gamma, beta, mean, invstd = ctx.saved_tensors
-        gout = _nhwc(gout.to(y.dtype))
-        n, c, h, w = y.shape
-        dy = torch.empty_like(y, memory_format=torch.channels_last)
-        dgamma, dbeta = torch.empty(c), torch.empty(c)
-        getattr(_library(), f"mjf_backward_train_{_SUFFIX[y.dtype]}")(
-            _ptr(y), _ptr(gout), _INT(n), _INT(h), _INT(w), _INT(c), _ptr(gamma), _ptr(beta), _ptr(mean),
-            _ptr(invstd), _ptr(dy), _ptr(dgamma), _ptr(dbeta))
-        return dy, dgamma, dbeta, None
+        y, slots, gamma, mean, invstd = ctx.saved_tensors
+        return *bn_pool_relu_backward(y, gout, slots, gamma, mean, invstd), None
+
+
+def check_batch_norm(bn: torch.nn.BatchNorm2d) -> None:
+    if not bn.affine or (bn.track_running_stats and bn.momentum is None):
+        raise ValueError("the fused kernels need an affine BatchNorm2d with a momentum (not a cumulative average)")
+
+
+@torch.no_grad()
+def update_running_stats(bn: torch.nn.BatchNorm2d, mean: torch.Tensor, var: torch.Tensor, count: int) -> None:
+    """What torch's batch norm does to its running statistics after a training forward over ``count``
+    values per channel with these batch statistics (``var`` biased)."""
+    if bn.track_running_stats:
+        bn.num_batches_tracked.add_(1)
+        bn.running_mean.lerp_(mean, bn.momentum)
+        bn.running_var.lerp_(var * (count / max(count - 1, 1)), bn.momentum)
 
 
 def bn_relu_pool(y: torch.Tensor, bn: torch.nn.BatchNorm2d) -> torch.Tensor:
     """``relu(max_pool2d(bn(y), 2))`` for a module in training mode, with the running statistics updated
     the way torch updates them (momentum, unbiased variance). Channels-last output, in ``y``'s dtype."""
-    if not bn.affine or (bn.track_running_stats and bn.momentum is None):
-        raise ValueError("bn_relu_pool needs an affine BatchNorm2d with a momentum (not a cumulative average)")
+    check_batch_norm(bn)
     out, mean, var = _BNReluPool.apply(y, bn.weight, bn.bias, bn.eps)
-    if bn.track_running_stats:
-        with torch.no_grad():
-            m = y.numel() // y.shape[1]
-            bn.num_batches_tracked.add_(1)
-            bn.running_mean.lerp_(mean, bn.momentum)
-            bn.running_var.lerp_(var * (m / max(m - 1, 1)), bn.momentum)
+    update_running_stats(bn, mean, var, y.numel() // y.shape[1])
     return out
 
 
@@ -182,3 +207,28 @@ def s2d_weight(weight: torch.Tensor) -> torch.Tensor:
         raise ValueError(f"s2d_weight expects a (O, 3, 5, 5) kernel, got {tuple(weight.shape)}")
     w = F.pad(weight, (0, 1, 0, 1)).reshape(o, c, 3, 2, 3, 2)  # [o, c, p, a, q, b]
     return w.permute(0, 3, 5, 1, 2, 4).reshape(o, 12, 3, 3).contiguous(memory_format=torch.channels_last)
+
+
+def conv_weights(conv: torch.nn.Conv2d, dtype: torch.dtype, s2d: bool = False,
+                 bn: torch.nn.BatchNorm2d | None = None) -> tuple[torch.Tensor, torch.Tensor]:
+    """``conv``'s weight and bias in ``dtype`` (channels-last), in one pass: with ``bn``, its running
+    statistics folded in (inference); with ``s2d``, the first conv's kernel as :func:`s2d_weight` lays it out.
+    Not differentiable. The fold is torch's expression in the same order, with a correctly rounded sqrt:
+    torch's vectorised one (SLEEF, 0.5001 ulp) rounds a scale differently about once in a hundred channels."""
+    w = conv.weight.detach()
+    o, i, k, _ = w.shape
+    if s2d and (i, k) != (3, 5):
+        raise ValueError(f"s2d expects a (O, 3, 5, 5) kernel, got {tuple(w.shape)}")
+    if w.dtype != torch.float32 or conv.bias is None:
+        raise TypeError("conv_weights takes a float32 conv with a bias")
+    w = w.contiguous(memory_format=torch.channels_last)
+    w_out = torch.empty((o, 12, 3, 3) if s2d else tuple(w.shape), dtype=dtype, memory_format=torch.channels_last)
+    b_out = torch.empty(o, dtype=dtype)
+    stats = [None] * 4
+    if bn is not None:
+        stats = [t.detach().float().contiguous() for t in (bn.weight, bn.bias, bn.running_mean, bn.running_var)]
+    getattr(_library(), f"mjf_conv_weights_{_SUFFIX[dtype]}")(
+        _ptr(w), _ptr(conv.bias.detach().contiguous()), _INT(o), _INT(k), _INT(i), _INT(int(s2d)),
+        *[None if t is None else _ptr(t) for t in stats], ctypes.c_float(bn.eps if bn is not None else 0.0),
+        _ptr(w_out), _ptr(b_out))
+    return w_out, b_out

@@ -61,11 +61,11 @@ struct Window {
     }
 };
 
-// The batch-normalised maximum of a window in channel c, and which slot holds it as one-hot weights. Ties
-// go to the first slot, as in torch's max_pool2d; forward and backward run this same code, so they agree.
-// Selects, not branches: the slot is random, and mispredicted branches cost more than the arithmetic.
+// The batch-normalised maximum of a window in channel c and its slot (0-3). Ties go to the first slot, as
+// in torch's max_pool2d. Selects, not branches: the slot is random, and mispredicted branches cost more
+// than the arithmetic.
 struct Max4 {
-    float best, hot[4];
+    float best, slot;  // the slot as a float: int selects here stop GCC vectorising the loop
 };
 
 template <int C, typename T>
@@ -73,10 +73,12 @@ inline Max4 window_max(const Window<C, T>& w, int c, float scale, float shift) {
     const float v0 = load(w.slot[0], c) * scale + shift, v1 = load(w.slot[1], c) * scale + shift;
     const float v2 = load(w.slot[2], c) * scale + shift, v3 = load(w.slot[3], c) * scale + shift;
     const float m01 = v1 > v0 ? v1 : v0, m23 = v3 > v2 ? v3 : v2;
-    const float hi01 = v1 > v0 ? 1.0f : 0.0f, hi23 = v3 > v2 ? 1.0f : 0.0f, low = m23 > m01 ? 1.0f : 0.0f;
-    return {m23 > m01 ? m23 : m01,
-            {(1 - low) * (1 - hi01), (1 - low) * hi01, low * (1 - hi23), low * hi23}};
+    const float s01 = v1 > v0 ? 1.0f : 0.0f, s23 = v3 > v2 ? 3.0f : 2.0f;
+    return {m23 > m01 ? m23 : m01, m23 > m01 ? s23 : s01};
 }
+
+// What the backward needs of a pooled value: the slot of its maximum, or DEAD where relu cut it.
+constexpr uint16_t DEAD = 4;  // 16-bit slots: with 8-bit ones GCC vectorises the 16-channel loops badly
 
 struct Affine {  // per-channel batch norm of the current batch: scale y + shift
     std::vector<float> scale, shift;
@@ -92,20 +94,29 @@ Affine batch_affine(const float* gamma, const float* beta, const float* mean, co
     return f;
 }
 
-// relu(max_pool_2x2(scale y + shift)), per channel.
+// relu(max_pool_2x2(scale y + shift)), per channel; with `slots`, also each value's slot (or DEAD).
 template <int C, typename T>
 void affine_pool_relu(const T* __restrict__ y, int N, int H, int W, const float* __restrict__ scale,
-                      const float* __restrict__ shift, T* __restrict__ out) {
+                      const float* __restrict__ shift, T* __restrict__ out, uint16_t* __restrict__ slots) {
     const int Ho = H / 2, Wo = W / 2;
     for (int n = 0; n < N; ++n)
         for (int i = 0; i < Ho; ++i)
             for (int j = 0; j < Wo; ++j) {
                 const Window<C, T> w(y, n, i, j, H, W);
-                T* o = out + ((long(n) * Ho + i) * Wo + j) * C;
-                #pragma omp simd
-                for (int c = 0; c < C; ++c) {
-                    const float best = window_max(w, c, scale[c], shift[c]).best;
-                    store(o, c, best > 0 ? best : 0.0f);
+                const long o = ((long(n) * Ho + i) * Wo + j) * C;
+                if (slots) {
+                    #pragma omp simd
+                    for (int c = 0; c < C; ++c) {
+                        const Max4 m = window_max(w, c, scale[c], shift[c]);
+                        store(out + o, c, m.best > 0 ? m.best : 0.0f);
+                        slots[o + c] = uint16_t(m.best > 0 ? m.slot : float(DEAD));
+                    }
+                } else {
+                    #pragma omp simd
+                    for (int c = 0; c < C; ++c) {
+                        const float best = window_max(w, c, scale[c], shift[c]).best;
+                        store(out + o, c, best > 0 ? best : 0.0f);
+                    }
                 }
             }
 }
@@ -113,7 +124,8 @@ void affine_pool_relu(const T* __restrict__ y, int N, int H, int W, const float*
 // Training forward: batch statistics, normalise, pool, relu.
 template <int C, typename T>
 void forward_train(const T* __restrict__ y, int N, int H, int W, const float* gamma, const float* beta, float eps,
-                   T* __restrict__ out, float* mean_out, float* var_out, float* invstd_out) {
+                   T* __restrict__ out, float* mean_out, float* var_out, float* invstd_out,
+                   uint16_t* __restrict__ slots) {
     double mean[C], var[C];
     moments<C>(y, long(N) * H, W, mean, var);
     for (int c = 0; c < C; ++c) {
@@ -122,34 +134,32 @@ void forward_train(const T* __restrict__ y, int N, int H, int W, const float* ga
         invstd_out[c] = float(1.0 / std::sqrt(var[c] + eps));
     }
     const Affine f = batch_affine<C>(gamma, beta, mean_out, invstd_out);
-    affine_pool_relu<C>(y, N, H, W, f.scale.data(), f.shift.data(), out);
+    affine_pool_relu<C>(y, N, H, W, f.scale.data(), f.shift.data(), out, slots);
 }
 
-// Training backward. gout is the gradient of the pooled output; writes dy (every position of y) and the
-// gradients of gamma and beta. With g the gradient reaching the kept maxima (zero where relu cut it),
+// Training backward, from the forward's slots. gout is the gradient of the pooled output; writes dy (every
+// position of y) and the gradients of gamma and beta. With g the gradient reaching the kept maxima (zero
+// where relu cut it),
 //   dbeta = sum g,  dgamma = sum g xhat,  dy = gamma invstd (g_full - dbeta / M - xhat dgamma / M),
 // where g_full is g put back in its window slot and M counts every position of the channel.
 template <int C, typename T>
-void backward_train(const T* __restrict__ y, const T* __restrict__ gout, int N, int H, int W, const float* gamma,
-                    const float* beta, const float* mean, const float* invstd, T* __restrict__ dy,
+void backward_train(const T* __restrict__ y, const T* __restrict__ gout, const uint16_t* __restrict__ slots, int N,
+                    int H, int W, const float* gamma, const float* mean, const float* invstd, T* __restrict__ dy,
                     float* dgamma, float* dbeta) {
     const int Ho = H / 2, Wo = W / 2;
-    const Affine f = batch_affine<C>(gamma, beta, mean, invstd);
-    const float* __restrict__ scale = f.scale.data();
-    const float* __restrict__ shift = f.shift.data();
     double sg[C] = {}, sgy[C] = {};
     for (int n = 0; n < N; ++n)
         for (int i = 0; i < Ho; ++i) {
             float rg[C] = {}, rgy[C] = {};  // sums of g and of g y_kept over one pooled row
             for (int j = 0; j < Wo; ++j) {
                 const Window<C, T> w(y, n, i, j, H, W);
-                const T* go = gout + ((long(n) * Ho + i) * Wo + j) * C;
+                const long o = ((long(n) * Ho + i) * Wo + j) * C;
                 #pragma omp simd
                 for (int c = 0; c < C; ++c) {
-                    const Max4 m = window_max(w, c, scale[c], shift[c]);
-                    const float g = m.best > 0 ? load(go, c) : 0.0f;
-                    const float kept = m.hot[0] * load(w.slot[0], c) + m.hot[1] * load(w.slot[1], c) +
-                                       m.hot[2] * load(w.slot[2], c) + m.hot[3] * load(w.slot[3], c);
+                    const int s = slots[o + c];
+                    const float g = s != DEAD ? load(gout + o, c) : 0.0f;
+                    const float kept = s == 0 ? load(w.slot[0], c) : s == 1 ? load(w.slot[1], c)
+                                     : s == 2 ? load(w.slot[2], c) : load(w.slot[3], c);
                     rg[c] += g;
                     rgy[c] += g * kept;
                 }
@@ -170,19 +180,19 @@ void backward_train(const T* __restrict__ y, const T* __restrict__ gout, int N, 
         for (int i = 0; i < Ho; ++i)
             for (int j = 0; j < Wo; ++j) {
                 const Window<C, T> w(y, n, i, j, H, W);
-                const T* go = gout + ((long(n) * Ho + i) * Wo + j) * C;
+                const long o = ((long(n) * Ho + i) * Wo + j) * C;
                 T* __restrict__ d0 = dy + (w.slot[0] - y);
                 T* __restrict__ d1 = d0 + C;
                 T* __restrict__ d2 = d0 + long(W) * C;
                 T* __restrict__ d3 = d2 + C;
                 #pragma omp simd
                 for (int c = 0; c < C; ++c) {
-                    const Max4 m = window_max(w, c, scale[c], shift[c]);
-                    const float g = m.best > 0 ? k[c] * load(go, c) : 0.0f;
-                    store(d0, c, a[c] + b[c] * load(w.slot[0], c) + m.hot[0] * g);
-                    store(d1, c, a[c] + b[c] * load(w.slot[1], c) + m.hot[1] * g);
-                    store(d2, c, a[c] + b[c] * load(w.slot[2], c) + m.hot[2] * g);
-                    store(d3, c, a[c] + b[c] * load(w.slot[3], c) + m.hot[3] * g);
+                    const int s = slots[o + c];
+                    const float g = s != DEAD ? k[c] * load(gout + o, c) : 0.0f;
+                    store(d0, c, a[c] + b[c] * load(w.slot[0], c) + (s == 0 ? g : 0.0f));
+                    store(d1, c, a[c] + b[c] * load(w.slot[1], c) + (s == 1 ? g : 0.0f));
+                    store(d2, c, a[c] + b[c] * load(w.slot[2], c) + (s == 2 ? g : 0.0f));
+                    store(d3, c, a[c] + b[c] * load(w.slot[3], c) + (s == 3 ? g : 0.0f));
                 }
             }
     // an odd last row or column is not pooled: only the statistics reach it
@@ -199,7 +209,7 @@ template <int C, typename T>
 void pool_relu(const T* __restrict__ y, int N, int H, int W, T* __restrict__ out) {
     float scale[C], shift[C];
     for (int c = 0; c < C; ++c) { scale[c] = 1.0f; shift[c] = 0.0f; }  // exact: 1 y + 0 is y
-    affine_pool_relu<C>(y, N, H, W, scale, shift, out);
+    affine_pool_relu<C>(y, N, H, W, scale, shift, out, nullptr);
 }
 
 // uint8 NCHW images -> NHWC (channels-last) T, times scale: one pass instead of a layout copy, a dtype
@@ -242,6 +252,34 @@ void images_to_s2d(const uint8_t* __restrict__ x, int N, int H, int W, float sca
             }
 }
 
+// A conv's weight and bias in the conv dtype, with batch norm's running statistics folded in when `gamma`
+// is given: scale = gamma / sqrt(var + eps), w scale, (b - mean) scale + beta, in float and in that order
+// (the same roundings as the torch expression in dqn.py). w is (O, K, K, I) channels-last; `s2d` turns a
+// (O, 5, 5, 3) kernel into the (O, 3, 3, 12) kernel of the space-to-depth input: tap (p, q) of channel
+// (2 a + b) 3 + c is the zero-padded 6x6 kernel's row 2 p + a, column 2 q + b, colour c.
+template <typename T>
+void conv_weights(const float* __restrict__ w, const float* __restrict__ bias, int O, int K, int I, bool s2d,
+                  const float* gamma, const float* beta, const float* mean, const float* var, float eps,
+                  T* __restrict__ w_out, T* __restrict__ b_out) {
+    for (int o = 0; o < O; ++o) {
+        const float scale = gamma ? gamma[o] / std::sqrt(var[o] + eps) : 1.0f;
+        const float* __restrict__ wo = w + long(o) * K * K * I;
+        if (s2d) {
+            T* __restrict__ out = w_out + long(o) * 3 * 3 * 12;
+            for (int p = 0; p < 3; ++p)
+                for (int q = 0; q < 3; ++q)
+                    for (int ch = 0; ch < 12; ++ch) {
+                        const int a = ch / 6, b = ch / 3 % 2, c = ch % 3, ky = 2 * p + a, kx = 2 * q + b;
+                        const float v = ky < 5 && kx < 5 ? wo[(ky * 5 + kx) * 3 + c] : 0.0f;
+                        store(out, (p * 3 + q) * 12 + ch, gamma ? v * scale : v);
+                    }
+        } else {
+            for (long i = 0; i < long(K) * K * I; ++i) store(w_out + long(o) * K * K * I, i, gamma ? wo[i] * scale : wo[i]);
+        }
+        store(b_out, o, gamma ? (bias[o] - mean[o]) * scale + beta[o] : bias[o]);
+    }
+}
+
 // Channel counts are compile-time so the inner loops vectorise; Table I has 16, 32 and 64.
 template <typename F>
 bool dispatch(int C, F&& f) {
@@ -257,27 +295,32 @@ bool dispatch(int C, F&& f) {
 
 extern "C" {
 
-int mjf_abi_version() { return 7; }
+int mjf_abi_version() { return 8; }
 int mjf_supports_channels(int C) { return dispatch(C, [](auto) {}); }
 
 #define MJF_ENTRY_POINTS(SUFFIX, T)                                                                           \
     void mjf_forward_train_##SUFFIX(const T* y, int N, int H, int W, int C, const float* gamma,              \
                                     const float* beta, float eps, T* out, float* mean, float* var,           \
-                                    float* invstd) {                                                         \
+                                    float* invstd, uint16_t* slots) {                                         \
         dispatch(C, [&](auto c) {                                                                            \
-            forward_train<decltype(c)::value>(y, N, H, W, gamma, beta, eps, out, mean, var, invstd);         \
+            forward_train<decltype(c)::value>(y, N, H, W, gamma, beta, eps, out, mean, var, invstd, slots);  \
         });                                                                                                  \
     }                                                                                                        \
-    void mjf_backward_train_##SUFFIX(const T* y, const T* gout, int N, int H, int W, int C,                  \
-                                     const float* gamma, const float* beta, const float* mean,               \
-                                     const float* invstd, T* dy, float* dgamma, float* dbeta) {              \
+    void mjf_backward_train_##SUFFIX(const T* y, const T* gout, const uint16_t* slots, int N, int H, int W,   \
+                                     int C, const float* gamma, const float* mean, const float* invstd,      \
+                                     T* dy, float* dgamma, float* dbeta) {                                   \
         dispatch(C, [&](auto c) {                                                                            \
-            backward_train<decltype(c)::value>(y, gout, N, H, W, gamma, beta, mean, invstd, dy, dgamma,      \
+            backward_train<decltype(c)::value>(y, gout, slots, N, H, W, gamma, mean, invstd, dy, dgamma,     \
                                                dbeta);                                                       \
         });                                                                                                  \
     }                                                                                                        \
     void mjf_pool_relu_##SUFFIX(const T* y, int N, int H, int W, int C, T* out) {                            \
         dispatch(C, [&](auto c) { pool_relu<decltype(c)::value>(y, N, H, W, out); });                        \
+    }                                                                                                        \
+    void mjf_conv_weights_##SUFFIX(const float* w, const float* bias, int O, int K, int I, int s2d,           \
+                                   const float* gamma, const float* beta, const float* mean,                 \
+                                   const float* var, float eps, T* w_out, T* b_out) {                        \
+        conv_weights(w, bias, O, K, I, s2d != 0, gamma, beta, mean, var, eps, w_out, b_out);                \
     }
 
 MJF_ENTRY_POINTS(f32, float)

@@ -33,25 +33,42 @@ class FusedRMSprop(torch.optim.RMSprop):
                 return super().step()
         for group in self.param_groups:
             params = [p for p in group["params"] if p.grad is not None]
-            if not all(p.dtype == torch.float32 and p.grad.dtype == torch.float32 and _dense(p) for p in params):
+            if not all(p.grad.dtype == torch.float32 for p in params):
                 return super().step()
+            plan = self._plan(params)
+            if plan is None:
+                return super().step()
+            n, param_ptrs, avg_ptrs, sizes, steps, written = plan
             # the kernel walks parameter, gradient and state in memory order: all in the parameter's layout
             grads = [p.grad if p.grad.stride() == p.stride() else torch.empty_like(p).copy_(p.grad) for p in params]
-            for p in params:
-                state = self.state[p]
-                if not state:
-                    state["step"] = torch.zeros((), dtype=torch.float32)
-                    state["square_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
-                elif state["square_avg"].stride() != p.stride():  # e.g. loaded from a contiguous checkpoint
-                    state["square_avg"] = torch.empty_like(p).copy_(state["square_avg"])
-            square_avgs = [self.state[p]["square_avg"] for p in params]
+            _library().mjf_rmsprop_step(
+                ctypes.c_int(n), param_ptrs, (ctypes.c_void_p * n)(*[g.data_ptr() for g in grads]), avg_ptrs,
+                sizes, ctypes.c_float(group["lr"]), ctypes.c_float(group["alpha"]),
+                ctypes.c_float(1 - group["alpha"]), ctypes.c_float(group["eps"]))
+            torch._foreach_add_(steps, 1.0)
+            # written outside torch: tell autograd and the caches keyed on tensor versions
+            torch.autograd.graph.increment_version(written)
+        return None
+
+    def _plan(self, params: list[torch.Tensor]):
+        """What the kernel call needs of ``params`` and their state, built once and kept while the same
+        parameters have the same state tensors (a load or a new parameter builds it again)."""
+        for p in params:
+            state = self.state[p]
+            if not state:
+                state["step"] = torch.zeros((), dtype=torch.float32)
+                state["square_avg"] = torch.zeros_like(p, memory_format=torch.preserve_format)
+            elif state["square_avg"].stride() != p.stride():  # e.g. loaded from a contiguous checkpoint
+                state["square_avg"] = torch.empty_like(p).copy_(state["square_avg"])
+        avgs = [self.state[p]["square_avg"] for p in params]
+        key = tuple(map(id, params)) + tuple(map(id, avgs)) + tuple(t.data_ptr() for t in params + avgs)
+        cache = self.__dict__.setdefault("_plans", {})
+        if key not in cache:
+            if not all(p.dtype == torch.float32 and _dense(p) for p in params):
+                return None
             n = len(params)
             pointers = lambda ts: (ctypes.c_void_p * n)(*[t.data_ptr() for t in ts])
-            _library().mjf_rmsprop_step(
-                ctypes.c_int(n), pointers(params), pointers(grads), pointers(square_avgs),
-                (ctypes.c_long * n)(*[p.numel() for p in params]), ctypes.c_float(group["lr"]),
-                ctypes.c_float(group["alpha"]), ctypes.c_float(1 - group["alpha"]), ctypes.c_float(group["eps"]))
-            torch._foreach_add_([self.state[p]["step"] for p in params], 1.0)
-            # written outside torch: tell autograd and the caches keyed on tensor versions
-            torch.autograd.graph.increment_version(params + square_avgs)
-        return None
+            cache.clear()
+            cache[key] = (n, pointers(params), pointers(avgs), (ctypes.c_long * n)(*[p.numel() for p in params]),
+                          [self.state[p]["step"] for p in params], params + avgs)
+        return cache[key]
