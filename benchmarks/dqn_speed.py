@@ -1,6 +1,7 @@
 """DQN training speed on this CPU, in one run: plain SB3 DQN with the Table I network (float32, NCHW, as one
 would write it) against our DoubleDQN (channels-last, bf16 where the CPU has it, the target cache, then the
-fused kernels of mjfrontal.agents.fused and the second thread for the next-state evaluation), on the paper
+fused update of mjfrontal.agents.fused -- its C++ kernels, run outside autograd -- and the second thread for
+the next-state evaluation and the conv weight gradients), on the paper
 preset (buffer 500, batch 32, target every 500 steps). "thr" is torch's intra-op threads; the td thread is
 one more thread of its own.
 
@@ -80,7 +81,7 @@ def main():
                 "DoubleDQN, fp32 channels-last": dict(bf16=False, target_cache=False, fused=False, td_thread=False),
                 "DoubleDQN, bf16 channels-last": dict(bf16=bf16, target_cache=False, fused=False, td_thread=False),
                 "DoubleDQN, bf16 + target cache": dict(bf16=bf16, target_cache=True, fused=False, td_thread=False),
-                "  + fused kernels": dict(bf16=bf16, target_cache=True, fused=True, td_thread=False),
+                "  + fused update": dict(bf16=bf16, target_cache=True, fused=True, td_thread=False),
                 "  + td thread (paper preset)": dict(bf16=bf16, target_cache=True, fused=True, td_thread=True)}
     models = {}
     for threads in args.threads:
