@@ -284,6 +284,7 @@ class DoubleDQN(DQN):
         n, c, h, w = self._conv_training.saved_shape
         self._conv_training.backward(grad.reshape(n, h, w, c).permute(0, 3, 1, 2), pool=self._td_pool)
         return loss
+
     @torch.no_grad()
     def _q_eval(self, net, obs: torch.Tensor, folded: list | None = None) -> torch.Tensor:
         """``net``'s inference forward on uint8 observations (running statistics, whatever the mode)."""

@@ -1,7 +1,8 @@
-"""A training forward and backward of Table I's conv blocks without autograd, for the fused path.
+"""A training forward and backward of Table I's conv blocks and dense layers without autograd, for the
+fused DQN update: autograd's graph costs more per node than these small layers' kernels on a CPU.
 
-The same operations as autograd would run on ``relu(pool(bn(conv(x))))`` under bfloat16 autocast (the same
-kernels, dtypes and roundings), with two differences that only move work in time:
+The conv blocks run the same operations as autograd would on ``relu(pool(bn(conv(x))))`` under bfloat16
+autocast (the same kernels, dtypes and roundings), with two differences that only move work in time:
 
 - the running statistics are not touched by :meth:`ConvBlocksTraining.forward`; :meth:`commit_running_stats`
   applies them, so another thread may fold the old ones into inference weights meanwhile;
