@@ -93,7 +93,7 @@ class TableIExtractor(BaseFeaturesExtractor):
         return self._dense(x)
 
     def _dense(self, x: torch.Tensor) -> torch.Tensor:
-        return self.hidden(x.float().permute(0, 2, 3, 1).flatten(1))
+        return self.hidden(flatten_maps(x))
 
     def folded_weights(self, s2d: bool = False) -> list[tuple[torch.Tensor, torch.Tensor]]:
         """Each block's conv with batch norm's running statistics folded in, in the conv dtype (the first
@@ -116,6 +116,12 @@ class TableIExtractor(BaseFeaturesExtractor):
 
     def invalidate_folded(self) -> None:
         self._folded.clear()
+
+
+def flatten_maps(x: torch.Tensor) -> torch.Tensor:
+    """The last conv block's (N, C, H, W) maps as the dense layers' float input, (height, width, channel)
+    order as Keras flattens (see TableINet)."""
+    return x.float().permute(0, 2, 3, 1).flatten(1)
 
 
 def _is_s2d(x: torch.Tensor) -> bool:
@@ -271,7 +277,7 @@ class DoubleDQN(DQN):
         if self._conv_training is None:
             return self.q_net.q_net(extractor.train_features(x))
         maps = self._conv_training.forward(x)
-        return self._dense_training.forward(maps.float().permute(0, 2, 3, 1).flatten(1))  # as TableIExtractor._dense
+        return self._dense_training.forward(flatten_maps(maps))
 
     @torch.no_grad()
     def _fused_backward(self, q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -1,4 +1,5 @@
-"""Fused CPU kernels for the tail of a Table I conv block, relu(max_pool_2x2(batch_norm(conv))).
+"""Fused CPU kernels for the tail of a Table I conv block, relu(max_pool_2x2(batch_norm(conv))), and for
+the pieces around it: the image conversion, the conv weights (batch norm folded in) and RMSprop's step.
 
 torch runs batch norm, max-pool and relu as separate passes, and its channels-last bfloat16 kernels for the
 first two are slow on a CPU: on the paper preset's batch of 32 they cost more than the convolutions. Here
