@@ -20,6 +20,7 @@ from stable_baselines3.dqn.policies import CnnPolicy
 from torch import nn
 
 from . import fused
+from .fused import native
 from .fused.training import ConvBlocksTraining, DenseTraining
 from .network import TableINet
 
@@ -198,6 +199,8 @@ class DoubleDQN(DQN):
     the conv weight gradients run on the second thread while the input gradients go down the network.
     ``td_thread``: the next-state evaluation (the double-Q target) runs on a second thread while the main
     thread runs the training forward: they read the same weights, so the target is the same as in order.
+    ``native``: with ``fused`` and ``target_cache``, each update is one C++ call (:mod:`.fused.native`, the
+    same ops and kernels to the bit, its own worker thread for ``td_thread``); None: where it builds.
     ``huber_delta``: the Huber loss threshold (keras-rl's ``delta_clip``).
     ``max_grad_norm=inf`` turns gradient clipping off.
 
@@ -208,8 +211,9 @@ class DoubleDQN(DQN):
     policy_aliases = {**DQN.policy_aliases, "CnnPolicy": TableICnnPolicy}
 
     def __init__(self, *args, bf16: bool = False, target_cache: bool = False, fused: bool = False,
-                 td_thread: bool = False, huber_delta: float = 1.0, **kwargs):
+                 td_thread: bool = False, native: bool | None = None, huber_delta: float = 1.0, **kwargs):
         self.bf16, self.target_cache, self.fused, self.huber_delta = bf16, target_cache, fused, huber_delta
+        self.native = native
         self._td_pool = ThreadPoolExecutor(1, thread_name_prefix="td-target") if td_thread else None
         super().__init__(*args, **kwargs)
 
@@ -232,6 +236,12 @@ class DoubleDQN(DQN):
         if self.fused:
             self._conv_training = ConvBlocksTraining(extractor.blocks, extractor.dtype, s2d=True)
             self._dense_training = DenseTraining([*extractor.hidden, *self.q_net.q_net])
+        if self.native is None:
+            self.native = self.fused and self.target_cache and native.available()
+        if self.native and not (self.fused and self.target_cache):
+            raise ValueError("native needs fused and target_cache")
+        if self.native:
+            native.check_network(self.q_net, self.q_net_target)
         if self.target_cache and self.n_envs != 1:
             raise ValueError("target_cache supports one env")
         if not self.policy.normalize_images:
@@ -357,6 +367,13 @@ class DoubleDQN(DQN):
             # the draw BaseBuffer.sample makes, keeping the indices for the target cache
             inds = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
             batch = self._sample(inds)
+            if self.native:
+                self.policy.set_training_mode(True)
+                self.policy.optimizer.zero_grad(set_to_none=True)
+                self._native_update(inds, batch)
+                self.policy.optimizer.step()
+                self.invalidate_caches(target=False)
+                continue
             # The target needs the online network's inference weights as they are before this update's
             # training forward moves its running statistics. The fused forward leaves them for
             # commit_running_stats, so the target job folds them itself; otherwise fold them now.
@@ -385,6 +402,25 @@ class DoubleDQN(DQN):
                                             torch.ones(())])
         self._n_updates += gradient_steps
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
+
+    @torch.no_grad()
+    def _native_update(self, inds: np.ndarray, batch) -> None:
+        """This loop's update from the sampled batch to the gradients, in one C++ call (see ``native``)."""
+        missing = np.unique(inds[~self._tq_valid[inds]])
+        target = []
+        if missing.size:  # the cache's missing entries are evaluated there with the target's folded weights
+            target = [t for pair in self.q_net_target.features_extractor.folded_weights(s2d=True) for t in pair]
+            target += native.dense_parameters(self.q_net_target)
+        bn = self.q_net.features_extractor.blocks[0][1]
+        loss, *grads = native.dqn_update(
+            batch.observations, batch.next_observations, batch.actions.long(), batch.rewards, batch.dones,
+            torch.from_numpy(inds), torch.from_numpy(missing),
+            torch.from_numpy(self.replay_buffer.next_observations[missing, 0]), self._tq,
+            native.online_tensors(self.q_net), target, self._stats, self.gamma, self.huber_delta, bn.eps,
+            bn.momentum, self.bf16, self._td_pool is not None)
+        self._tq_valid[missing] = True
+        for param, grad in zip(native.trained_parameters(self.q_net), grads):
+            param.grad = grad
 
     def pop_train_stats(self) -> dict[str, float]:
         """{"loss", "mean_q", "updates"} since the last call (NaN means when there was no update)."""

@@ -1,0 +1,92 @@
+"""DoubleDQN's fused update as one C++ call (``update.cpp``): a torch extension built on first use, with
+``torch.utils.cpp_extension``, from ``update.cpp`` and ``block.cpp`` into the kernel cache folder.
+
+It runs the same ATen ops and kernels as the Python fused path, in the same order (the tests hold it to the
+bit), with the double-Q target and the upper convs' weight gradients on a C++ worker thread. ``available()``
+says whether it built; DoubleDQN falls back to the Python path when it did not.
+"""
+from __future__ import annotations
+
+import hashlib
+from functools import lru_cache
+
+import torch
+
+from ...data.cache import cache_root
+from . import FLAGS, SOURCE, KernelBuildError, _cpu_flags
+
+UPDATE_SOURCE = SOURCE.with_name("update.cpp")
+# block.cpp's flags (its kernels must round as the ctypes library's do); the extension adds its own PIC/shared.
+CFLAGS = [f for f in FLAGS if f not in ("-shared", "-fPIC", "-std=c++17")] + ["-std=c++20", "-w"]
+
+
+@lru_cache(maxsize=None)
+def _op():
+    from torch.utils import cpp_extension
+
+    key = hashlib.sha256(b"\0".join([UPDATE_SOURCE.read_bytes(), SOURCE.read_bytes(), " ".join(CFLAGS).encode(),
+                                     torch.__version__.encode(), _cpu_flags().encode()])).hexdigest()[:16]
+    folder = cache_root() / "kernels" / f"update-{key}"
+    folder.mkdir(parents=True, exist_ok=True)
+    try:
+        cpp_extension.load(name="mjfrontal_update", sources=[str(UPDATE_SOURCE), str(SOURCE)],
+                           extra_cflags=CFLAGS, build_directory=str(folder), is_python_module=False,
+                           verbose=False)
+    except (RuntimeError, OSError, ImportError) as e:  # a compiler error, or no ninja
+        raise KernelBuildError(f"cannot build the C++ update from {UPDATE_SOURCE}: {e}") from e
+    return torch.ops.mjfrontal.dqn_update
+
+
+def available() -> bool:
+    """The C++ update built and loaded on this machine."""
+    try:
+        _op()
+    except KernelBuildError:
+        return False
+    return True
+
+
+def dqn_update(*args):
+    """``torch.ops.mjfrontal.dqn_update`` (see update.cpp for the arguments)."""
+    return _op()(*args)
+
+
+def _modules(q_net):
+    extractor = q_net.features_extractor
+    linears = [m for m in [*extractor.hidden, *q_net.q_net] if isinstance(m, torch.nn.Linear)]
+    return extractor.blocks, linears
+
+
+def check_network(*q_nets) -> None:
+    """update.cpp's network: Table I's three blocks (a 5x5 stride-2 first conv, stride 1 after), batch norm
+    with running statistics and one eps and momentum, dense layers with biases."""
+    for q_net in q_nets:
+        blocks, linears = _modules(q_net)
+        convs, bns = [b[0] for b in blocks], [b[1] for b in blocks]
+        ok = (len(blocks) == 3 and convs[0].kernel_size == (5, 5) and convs[0].stride == (2, 2)
+              and all(c.stride == (1, 1) and c.bias is not None for c in convs[1:])
+              and all(b.track_running_stats and b.affine and b.momentum is not None for b in bns)
+              and len({(b.eps, b.momentum) for b in bns}) == 1 and all(m.bias is not None for m in linears))
+        if not ok:
+            raise ValueError("the C++ update (native=True) takes Table I's network as TableIExtractor builds it")
+
+
+def online_tensors(q_net) -> list[torch.Tensor]:
+    """Per block: conv weight, bias, batch-norm weight, bias, running mean, variance, batches tracked; then
+    each dense layer's weight and bias (update.cpp's ``online``)."""
+    blocks, linears = _modules(q_net)
+    out = []
+    for conv, bn, _, _ in blocks:
+        out += [conv.weight, conv.bias, bn.weight, bn.bias, bn.running_mean, bn.running_var, bn.num_batches_tracked]
+    return out + [t for m in linears for t in (m.weight, m.bias)]
+
+
+def trained_parameters(q_net) -> list[torch.Tensor]:
+    """The parameters in the order of update.cpp's gradients."""
+    blocks, linears = _modules(q_net)
+    return [t for conv, bn, _, _ in blocks for t in (conv.weight, conv.bias, bn.weight, bn.bias)] + \
+        [t for m in linears for t in (m.weight, m.bias)]
+
+
+def dense_parameters(q_net) -> list[torch.Tensor]:
+    return [t for m in _modules(q_net)[1] for t in (m.weight, m.bias)]
