@@ -81,8 +81,10 @@ def main():
                 "DoubleDQN, fp32 channels-last": dict(bf16=False, target_cache=False, fused=False, td_thread=False),
                 "DoubleDQN, bf16 channels-last": dict(bf16=bf16, target_cache=False, fused=False, td_thread=False),
                 "DoubleDQN, bf16 + target cache": dict(bf16=bf16, target_cache=True, fused=False, td_thread=False),
-                "  + fused update": dict(bf16=bf16, target_cache=True, fused=True, td_thread=False),
-                "  + td thread (paper preset)": dict(bf16=bf16, target_cache=True, fused=True, td_thread=True)}
+                "  + fused update": dict(bf16=bf16, target_cache=True, fused=True, td_thread=False, native=False),
+                "  + td thread": dict(bf16=bf16, target_cache=True, fused=True, td_thread=True, native=False),
+                "  + C++ update (paper preset)": dict(bf16=bf16, target_cache=True, fused=True, td_thread=True,
+                                                       native=True)}
     models = {}
     for threads in args.threads:
         for name, opts in variants.items():

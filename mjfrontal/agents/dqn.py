@@ -21,6 +21,7 @@ from torch import nn
 
 from . import fused
 from .fused import native
+from .fused.optim import FusedRMSprop
 from .fused.training import ConvBlocksTraining, DenseTraining
 from .network import TableINet
 
@@ -48,6 +49,7 @@ class TableIExtractor(BaseFeaturesExtractor):
         self.blocks = [self.features[i:i + 4] for i in range(0, len(self.features), 4)]
         self.bf16 = False
         self.fused = False
+        self.native = False  # greedy actions through native.q_values (DoubleDQN sets it)
         self.cache_folded = False
         self._folded = {}  # (dtype, s2d) -> weights
 
@@ -164,10 +166,24 @@ class TableICnnPolicy(CnnPolicy):
             module.__dict__["training"] = mode  # what Module.train sets, without __setattr__'s checks
         self.__dict__["training"] = mode
 
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
+        """SB3's predict; for a batch of uint8 images with the native extractor, the greedy actions come
+        straight from native.q_values, without SB3's ~0.15 ms of observation checks and conversions."""
+        extractor = self.q_net.features_extractor
+        if not (getattr(extractor, "native", False) and isinstance(observation, np.ndarray)
+                and observation.dtype == np.uint8 and observation.shape[1:] == self.observation_space.shape
+                and observation.ndim == 4):
+            return super().predict(observation, state, episode_start, deterministic)
+        self.set_training_mode(False)
+        q = native.q_values(torch.from_numpy(observation), self.q_net)
+        return q.argmax(dim=1).numpy().reshape((-1, *self.action_space.shape)), state
+
     def _predict(self, obs, deterministic: bool = True) -> torch.Tensor:
         extractor = self.q_net.features_extractor
         if not (getattr(extractor, "fused", False) and obs.dtype == torch.uint8):
             return super()._predict(obs, deterministic)
+        if extractor.native:  # the same ops, in one C++ call
+            return native.q_values(obs, self.q_net).argmax(dim=1).reshape(-1)
         return self.q_net.q_net(extractor.inference(extractor.prepare(obs))).argmax(dim=1).reshape(-1)
 
 
@@ -236,12 +252,15 @@ class DoubleDQN(DQN):
         if self.fused:
             self._conv_training = ConvBlocksTraining(extractor.blocks, extractor.dtype, s2d=True)
             self._dense_training = DenseTraining([*extractor.hidden, *self.q_net.q_net])
+        plain_buffer = self._vec_normalize_env is None and not self.replay_buffer.optimize_memory_usage
         if self.native is None:
-            self.native = self.fused and self.target_cache and native.available()
-        if self.native and not (self.fused and self.target_cache):
-            raise ValueError("native needs fused and target_cache")
+            self.native = self.fused and self.target_cache and plain_buffer and native.available()
+        if self.native and not (self.fused and self.target_cache and plain_buffer):
+            raise ValueError("native needs fused and target_cache, a replay buffer without optimize_memory_usage "
+                             "and no VecNormalize")
         if self.native:
             native.check_network(self.q_net, self.q_net_target)
+        extractor.native = self.native
         if self.target_cache and self.n_envs != 1:
             raise ValueError("target_cache supports one env")
         if not self.policy.normalize_images:
@@ -366,14 +385,16 @@ class DoubleDQN(DQN):
         for _ in range(gradient_steps):
             # the draw BaseBuffer.sample makes, keeping the indices for the target cache
             inds = np.random.randint(0, buffer.buffer_size if buffer.full else buffer.pos, size=batch_size)
-            batch = self._sample(inds)
             if self.native:
                 self.policy.set_training_mode(True)
                 self.policy.optimizer.zero_grad(set_to_none=True)
-                self._native_update(inds, batch)
-                self.policy.optimizer.step()
+                if not self._native_update(inds, step=not np.isfinite(self.max_grad_norm)):
+                    if np.isfinite(self.max_grad_norm):
+                        nn.utils.clip_grad_norm_(self.policy.parameters(), self.max_grad_norm)
+                    self.policy.optimizer.step()
                 self.invalidate_caches(target=False)
                 continue
+            batch = self._sample(inds)
             # The target needs the online network's inference weights as they are before this update's
             # training forward moves its running statistics. The fused forward leaves them for
             # commit_running_stats, so the target job folds them itself; otherwise fold them now.
@@ -404,23 +425,32 @@ class DoubleDQN(DQN):
         self.logger.record("train/n_updates", self._n_updates, exclude="tensorboard")
 
     @torch.no_grad()
-    def _native_update(self, inds: np.ndarray, batch) -> None:
-        """This loop's update from the sampled batch to the gradients, in one C++ call (see ``native``)."""
+    def _native_update(self, inds: np.ndarray, step: bool) -> bool:
+        """This loop's update of the replay entries ``inds`` (the batch _sample would give, read from the
+        buffer there) to the gradients, in one C++ call (see ``native``); with ``step``, the optimizer step
+        too where FusedRMSprop's kernel would take it (then True)."""
+        buffer = self.replay_buffer
+        np.random.randint(0, high=buffer.n_envs, size=(len(inds),))  # _sample's draw of envs (one env here)
+        dones = buffer.dones[inds, 0] * (1 - buffer.timeouts[inds, 0])
         missing = np.unique(inds[~self._tq_valid[inds]])
         target = []
         if missing.size:  # the cache's missing entries are evaluated there with the target's folded weights
             target = [t for pair in self.q_net_target.features_extractor.folded_weights(s2d=True) for t in pair]
             target += native.dense_parameters(self.q_net_target)
         bn = self.q_net.features_extractor.blocks[0][1]
+        params = native.trained_parameters(self.q_net)
+        optimizer = self.policy.optimizer
+        state = optimizer.kernel_state(params) if step and isinstance(optimizer, FusedRMSprop) else None
         loss, *grads = native.dqn_update(
-            batch.observations, batch.next_observations, batch.actions.long(), batch.rewards, batch.dones,
-            torch.from_numpy(inds), torch.from_numpy(missing),
-            torch.from_numpy(self.replay_buffer.next_observations[missing, 0]), self._tq,
+            torch.from_numpy(buffer.observations[:, 0]), torch.from_numpy(buffer.next_observations[:, 0]),
+            torch.from_numpy(buffer.actions[inds, 0]).long(), torch.from_numpy(buffer.rewards[inds, 0].reshape(-1, 1)),
+            torch.from_numpy(dones.reshape(-1, 1)), torch.from_numpy(inds), torch.from_numpy(missing), self._tq,
             native.online_tensors(self.q_net), target, self._stats, self.gamma, self.huber_delta, bn.eps,
-            bn.momentum, self.bf16, self._td_pool is not None)
+            bn.momentum, self.bf16, self._td_pool is not None, *(state or ([], [], 0.0, 0.0, 0.0)))
         self._tq_valid[missing] = True
-        for param, grad in zip(native.trained_parameters(self.q_net), grads):
+        for param, grad in zip(params, grads):
             param.grad = grad
+        return state is not None
 
     def pop_train_stats(self) -> dict[str, float]:
         """{"loss", "mean_q", "updates"} since the last call (NaN means when there was no update)."""

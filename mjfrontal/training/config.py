@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from ..agents import fused as fused_kernels
+from ..agents.fused import native as native_update
 from ..envs.backends import BACKENDS
 from ..envs.reward import VARIANTS
 
@@ -73,6 +74,10 @@ class DQNConfig:
     # td_thread: the double-Q target's next-state evaluation on a second thread beside the training
     # forward (the same target either way); pays on a machine with a second core free for it.
     td_thread: bool = False
+    # native: with fused and target_cache, each update is one C++ call (mjfrontal.agents.fused.native, a
+    # torch extension compiled on first use; the same ops as the Python fused path, to the bit). None means
+    # where it builds.
+    native: bool | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "shot", tuple(float(v) for v in self.shot))  # a JSON list reads back as a tuple
@@ -110,12 +115,16 @@ class DQNConfig:
 
     def resolved(self) -> "DQNConfig":
         """The config with the auto settings decided for this machine."""
-        return self.replace(
+        resolved = self.replace(
             bf16=bf16_supported() if self.bf16 is None else self.bf16,
             torch_threads=self.torch_threads or 1,
             target_cache=(self.buffer_size <= 16 * self.target_update_interval if self.target_cache is None
                           else self.target_cache),
             fused=fused_kernels.available() if self.fused is None else self.fused)
+        if resolved.native is None:
+            native = bool(resolved.fused and resolved.target_cache) and native_update.available()
+            resolved = resolved.replace(native=native)
+        return resolved
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

@@ -38,7 +38,7 @@ from .weights import rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
 RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpoints", "torch_threads", "bf16",
-                     "target_cache", "fused", "td_thread")
+                     "target_cache", "fused", "td_thread", "native")
 
 
 def make_env(config: DQNConfig, faces) -> VecTransposeImage:
@@ -64,7 +64,7 @@ def make_model(config: DQNConfig, env) -> DoubleDQN:
         max_grad_norm=math.inf if config.max_grad_norm is None else config.max_grad_norm,
         policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
         bf16=bool(config.bf16), target_cache=bool(config.target_cache), fused=bool(config.fused),
-        td_thread=config.td_thread, huber_delta=config.huber_delta)
+        td_thread=config.td_thread, native=config.native, huber_delta=config.huber_delta)
     for module in model.policy.modules():
         if isinstance(module, nn.BatchNorm2d):
             module.momentum = config.bn_momentum

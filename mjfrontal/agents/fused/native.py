@@ -21,7 +21,7 @@ CFLAGS = [f for f in FLAGS if f not in ("-shared", "-fPIC", "-std=c++17")] + ["-
 
 
 @lru_cache(maxsize=None)
-def _op():
+def _ops():
     from torch.utils import cpp_extension
 
     key = hashlib.sha256(b"\0".join([UPDATE_SOURCE.read_bytes(), SOURCE.read_bytes(), " ".join(CFLAGS).encode(),
@@ -34,13 +34,13 @@ def _op():
                            verbose=False)
     except (RuntimeError, OSError, ImportError) as e:  # a compiler error, or no ninja
         raise KernelBuildError(f"cannot build the C++ update from {UPDATE_SOURCE}: {e}") from e
-    return torch.ops.mjfrontal.dqn_update
+    return torch.ops.mjfrontal
 
 
 def available() -> bool:
     """The C++ update built and loaded on this machine."""
     try:
-        _op()
+        _ops()
     except KernelBuildError:
         return False
     return True
@@ -48,7 +48,13 @@ def available() -> bool:
 
 def dqn_update(*args):
     """``torch.ops.mjfrontal.dqn_update`` (see update.cpp for the arguments)."""
-    return _op()(*args)
+    return _ops().dqn_update(*args)
+
+
+def q_values(obs: torch.Tensor, q_net) -> torch.Tensor:
+    """``q_net``'s inference Q-values (running statistics folded in) of uint8 observations, in one call."""
+    extractor = q_net.features_extractor
+    return _ops().q_values(obs, online_tensors(q_net), extractor.blocks[0][1].eps, extractor.bf16)
 
 
 def _modules(q_net):

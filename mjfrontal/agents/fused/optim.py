@@ -17,6 +17,11 @@ def _dense(t: torch.Tensor) -> bool:
     return t.is_contiguous() or t.is_contiguous(memory_format=torch.channels_last)
 
 
+def _kernel_group(group: dict) -> bool:
+    return not (group["momentum"] or group["centered"] or group["weight_decay"] or group["maximize"]
+                or group.get("differentiable"))
+
+
 class FusedRMSprop(torch.optim.RMSprop):
     """``torch.optim.RMSprop``; the step runs in the kernel library when it can (float32 dense tensors, no
     momentum, not centered, no weight decay, not maximize), else torch's own step. Same operations in the
@@ -27,10 +32,8 @@ class FusedRMSprop(torch.optim.RMSprop):
     def step(self, closure=None):
         if closure is not None or not available():
             return super().step(closure)
-        for group in self.param_groups:
-            if (group["momentum"] or group["centered"] or group["weight_decay"] or group["maximize"]
-                    or group.get("differentiable")):
-                return super().step()
+        if not all(map(_kernel_group, self.param_groups)):
+            return super().step()
         for group in self.param_groups:
             params = [p for p in group["params"] if p.grad is not None]
             if not all(p.grad.dtype == torch.float32 for p in params):
@@ -49,6 +52,20 @@ class FusedRMSprop(torch.optim.RMSprop):
             # written outside torch: tell autograd and the caches keyed on tensor versions
             torch.autograd.graph.increment_version(written)
         return None
+
+    def kernel_state(self, params: list[torch.Tensor]):
+        """For a caller that runs the kernel's step itself (the C++ update, update.cpp): the state of
+        ``params``, created if new, as (square_avgs, steps, lr, alpha, eps), or None where :meth:`step`
+        would not use the kernel for them (then call :meth:`step`)."""
+        if len(self.param_groups) != 1 or not _kernel_group(self.param_groups[0]) or not available():
+            return None
+        group = self.param_groups[0]
+        if len(params) != len(group["params"]) or set(map(id, params)) != set(map(id, group["params"])):
+            return None
+        if self._plan(params) is None:
+            return None
+        return ([self.state[p]["square_avg"] for p in params], [self.state[p]["step"] for p in params],
+                group["lr"], group["alpha"], group["eps"])
 
     def _plan(self, params: list[torch.Tensor]):
         """What the kernel call needs of ``params`` and their state, built once and kept while the same

@@ -33,6 +33,7 @@ void mjf_conv_weights_bf16(const float*, const float*, int, int, int, int, const
                            const float*, const float*, float, uint16_t*, uint16_t*);
 int mjf_images_to_s2d_f32(const uint8_t*, int, int, int, int, float, float*);
 int mjf_images_to_s2d_bf16(const uint8_t*, int, int, int, int, float, uint16_t*);
+void mjf_rmsprop_step(int, float* const*, const float* const*, float* const*, const long*, float, float, float, float);
 }
 
 namespace {
@@ -96,6 +97,26 @@ Tensor images_s2d(const Tensor& u8, at::ScalarType dtype) {
         mjf_images_to_s2d_bf16(ptr<uint8_t>(x), n, c, h, w, scale, ptr<uint16_t>(out));
     else
         mjf_images_to_s2d_f32(ptr<uint8_t>(x), n, c, h, w, scale, ptr<float>(out));
+    return out;
+}
+
+// images_s2d of rows `rows` of `all` (a replay buffer's (n, 3, H, W) images), gathered as converted:
+// the kernel is elementwise, so image by image gives the batch call's values.
+Tensor images_s2d(const Tensor& all, const Tensor& rows, at::ScalarType dtype) {
+    TORCH_CHECK(all.is_contiguous() && all.dim() == 4 && all.size(1) == 3, "expected contiguous (n, 3, H, W) images");
+    const int n = rows.numel(), c = all.size(1), h = all.size(2), w = all.size(3);
+    Tensor out = at::empty({n, 12, h / 2, w / 2}, at::TensorOptions().dtype(dtype).memory_format(kCL));
+    const float scale = float(1.0 / 255);
+    const long in_size = long(c) * h * w, out_size = long(12) * (h / 2) * (w / 2);
+    const int64_t* r = rows.data_ptr<int64_t>();
+    for (int i = 0; i < n; ++i) {
+        TORCH_CHECK(r[i] >= 0 && r[i] < all.size(0), "row ", r[i], " is outside the ", all.size(0), " images");
+        const uint8_t* src = ptr<uint8_t>(all) + r[i] * in_size;
+        if (dtype == at::kBFloat16)
+            mjf_images_to_s2d_bf16(src, 1, c, h, w, scale, ptr<uint16_t>(out) + i * out_size);
+        else
+            mjf_images_to_s2d_f32(src, 1, c, h, w, scale, ptr<float>(out) + i * out_size);
+    }
     return out;
 }
 
@@ -195,13 +216,44 @@ struct Saved {
     int stride;
 };
 
+// FusedRMSprop.step over params with these gradients and state (square averages, step counts).
+void rmsprop_step(const std::vector<Tensor>& params, const std::vector<Tensor>& grads_in,
+                  const std::vector<Tensor>& square_avgs, const std::vector<Tensor>& steps, double lr, double alpha,
+                  double eps) {
+    const int n = params.size();
+    std::vector<Tensor> grads(n);
+    std::vector<float*> p(n), sa(n);
+    std::vector<const float*> g(n);
+    std::vector<long> sizes(n);
+    for (int i = 0; i < n; ++i) {
+        TORCH_CHECK(square_avgs[i].strides() == params[i].strides(), "square_avg and parameter layouts differ");
+        grads[i] = grads_in[i].strides() == params[i].strides() ? grads_in[i] : at::empty_like(params[i]).copy_(grads_in[i]);
+        p[i] = ptr<float>(params[i]);
+        sa[i] = ptr<float>(square_avgs[i]);
+        g[i] = ptr<float>(grads[i]);
+        sizes[i] = params[i].numel();
+    }
+    mjf_rmsprop_step(n, p.data(), g.data(), sa.data(), sizes.data(), float(lr), float(alpha), float(1.0 - alpha),
+                     float(eps));
+    for (int i = 0; i < n; ++i) {
+        steps[i].add_(1.0);
+        // written outside torch: tell autograd and the caches keyed on tensor versions
+        params[i].unsafeGetTensorImpl()->bump_version();
+        square_avgs[i].unsafeGetTensorImpl()->bump_version();
+    }
+}
+
 // update(...) -> [loss, dW/db of each conv, dgamma/dbeta of each batch norm, dW/db of each dense layer]
 // in the order of `online` (Block fields weight, bias, gamma, beta per block, then the dense pairs).
-std::vector<Tensor> update(const Tensor& obs, const Tensor& next_obs, const Tensor& actions, const Tensor& rewards,
-                           const Tensor& dones, const Tensor& inds, const Tensor& missing, const Tensor& missing_next,
+// With `square_avgs` (FusedRMSprop's state, in that order too) the optimizer step is taken here as well.
+// `observations`, `next_observations`: the replay buffer's images (n, 3, H, W), of which `inds` are the batch
+// and `missing` the target cache's entries to evaluate.
+std::vector<Tensor> update(const Tensor& observations, const Tensor& next_observations, const Tensor& actions,
+                           const Tensor& rewards, const Tensor& dones, const Tensor& inds, const Tensor& missing,
                            Tensor tq, std::vector<Tensor> online, std::vector<Tensor> target, Tensor stats,
                            double gamma, double huber_delta, double bn_eps, double bn_momentum, bool conv_bf16,
-                           bool threaded) {
+                           bool threaded, std::vector<Tensor> square_avgs, std::vector<Tensor> steps, double lr,
+                           double alpha, double rms_eps) {
     at::NoGradGuard no_grad;
     const at::ScalarType dtype = conv_bf16 ? at::kBFloat16 : at::kFloat;
     std::vector<Block> blocks;
@@ -218,13 +270,13 @@ std::vector<Tensor> update(const Tensor& obs, const Tensor& next_obs, const Tens
             std::vector<std::pair<Tensor, Tensor>> tfold;
             for (int i = 0; i < 3; ++i) tfold.emplace_back(target[2 * i], target[2 * i + 1]);
             std::vector<Tensor> tdense(target.begin() + 6, target.end());
-            Tensor q = inference(images_s2d(missing_next, dtype), tfold, tdense).to(at::kFloat);
+            Tensor q = inference(images_s2d(next_observations, missing, dtype), tfold, tdense).to(at::kFloat);
             tq.index_put_({missing}, q);
         }
         Tensor next_q_target = tq.index({inds});
         std::vector<std::pair<Tensor, Tensor>> folded;
         for (int i = 0; i < 3; ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, bn_eps));
-        Tensor next_actions = inference(images_s2d(next_obs, dtype), folded, dense).argmax(1, true);
+        Tensor next_actions = inference(images_s2d(next_observations, inds, dtype), folded, dense).argmax(1, true);
         Tensor next_q = next_q_target.to(at::kFloat).gather(1, next_actions);
         return rewards + at::rsub(dones, 1) * gamma * next_q;
     };
@@ -237,7 +289,7 @@ std::vector<Tensor> update(const Tensor& obs, const Tensor& next_obs, const Tens
 
     // The training forward (ConvBlocksTraining.forward, DenseTraining.forward), batch statistics.
     std::vector<Saved> saved;
-    Tensor x = images_s2d(obs, dtype);
+    Tensor x = images_s2d(observations, inds, dtype);
     for (int i = 0; i < 3; ++i) {
         auto [w, b] = conv_weights(blocks[i], dtype, i == 0, false, bn_eps);
         Tensor y = at::conv2d(x, w, b, {1, 1}).contiguous(kCL);
@@ -339,15 +391,34 @@ std::vector<Tensor> update(const Tensor& obs, const Tensor& next_obs, const Tens
     std::vector<Tensor> result{loss};
     result.insert(result.end(), conv_grads.begin(), conv_grads.end());
     result.insert(result.end(), dense_grads.begin(), dense_grads.end());
+    if (!square_avgs.empty()) {
+        std::vector<Tensor> params;
+        for (const Block& b : blocks) params.insert(params.end(), {b.weight, b.bias, b.gamma, b.beta});
+        params.insert(params.end(), dense.begin(), dense.end());
+        rmsprop_step(params, {result.begin() + 1, result.end()}, square_avgs, steps, lr, alpha, rms_eps);
+    }
     return result;
+}
+
+// TableIExtractor.inference then the Q head on uint8 observations: the online network's greedy actions
+Tensor q_values(const Tensor& obs, std::vector<Tensor> online, double bn_eps, bool conv_bf16) {
+    at::NoGradGuard no_grad;
+    const at::ScalarType dtype = conv_bf16 ? at::kBFloat16 : at::kFloat;
+    std::vector<std::pair<Tensor, Tensor>> folded;
+    for (int i = 0; i < 3; ++i) {
+        const Tensor* t = &online[7 * i];
+        folded.push_back(conv_weights({t[0], t[1], t[2], t[3], t[4], t[5], t[6], 1}, dtype, i == 0, true, bn_eps));
+    }
+    return inference(images_s2d(obs, dtype), folded, {online.begin() + 21, online.end()});
 }
 
 }  // namespace
 
 TORCH_LIBRARY(mjfrontal, m) {
-    m.def("dqn_update(Tensor obs, Tensor next_obs, Tensor actions, Tensor rewards, Tensor dones, Tensor inds, "
-          "Tensor missing, Tensor missing_next, Tensor tq, Tensor[] online, Tensor[] target, Tensor stats, "
-          "float gamma, float huber_delta, float bn_eps, float bn_momentum, bool conv_bf16, bool threaded) "
-          "-> Tensor[]",
+    m.def("q_values(Tensor obs, Tensor[] online, float bn_eps, bool conv_bf16) -> Tensor", q_values);
+    m.def("dqn_update(Tensor observations, Tensor next_observations, Tensor actions, Tensor rewards, Tensor dones, "
+          "Tensor inds, Tensor missing, Tensor tq, Tensor[] online, Tensor[] target, Tensor stats, "
+          "float gamma, float huber_delta, float bn_eps, float bn_momentum, bool conv_bf16, bool threaded, "
+          "Tensor[] square_avgs, Tensor[] steps, float lr, float alpha, float rms_eps) -> Tensor[]",
           update);
 }
