@@ -34,6 +34,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--td-thread", action=argparse.BooleanOptionalAction, default=None,
                         help="evaluate the double-Q target on a second thread beside the training forward "
                              "(default: on for the paper preset)")
+    parser.add_argument("--native", action=argparse.BooleanOptionalAction, default=None,
+                        help="each fused update as one C++ call (a torch extension built on first use; the "
+                             "same update to the bit; default: with --fused, where it builds)")
     parser.add_argument("--dataset", choices=("hpid", "synthetic"), default=None,
                         help="hpid (--hpid or $MJFRONTAL_HPID) or synthetic (the built-in procedural heads); "
                              "default: hpid when a path is set, else synthetic")
@@ -52,7 +55,7 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
              "backend": "backend", "seed": "seed", "shot": "shot", "threads": "torch_threads", "bf16": "bf16",
-             "fused": "fused", "td_thread": "td_thread"}
+             "fused": "fused", "td_thread": "td_thread", "native": "native"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:

@@ -4,6 +4,9 @@
 // Plain C ABI, loaded with ctypes: no torch headers, so it builds in about a second.
 #include <cmath>
 #include <cstdint>
+#if defined(__AVX512BW__) && defined(__AVX512BF16__)
+#include <immintrin.h>
+#endif
 #include <cstring>
 #include <type_traits>
 #include <vector>
@@ -229,8 +232,73 @@ void images_to_nhwc(const uint8_t* __restrict__ x, int N, int H, int W, float sc
 // The same, space-to-depth by 2: out (N, H/2, W/2, 12) with channel (2 a + b) 3 + c holding pixel
 // (2 i + a, 2 j + b) of colour c. A 5x5 stride-2 convolution of the image is a 3x3 stride-1 convolution
 // of this (see s2d_weight in dqn.py), which oneDNN runs ~1.5x faster: 12 input channels suit AMX, 3 do not.
+#if defined(__AVX512BW__) && defined(__AVX512BF16__)
+// The bfloat16 form for 64-pixel-wide images (the observations), vectorised: each output row's 384 values
+// (32 pixels x 12 channels) are 12 permutations of the 6 source rows it reads (colour c of rows 2i, 2i + 1),
+// converted 32 at a time; vcvtne2ps2bf16 rounds to nearest even as store() does (u8 / 255 has no NaN).
+struct S2dPlan {  // per 32-value output vector q of a half row: three two-row permutations and their lanes
+    __m512i index[6][3];
+    __mmask32 lanes[6][3];
+};
+
+const S2dPlan& s2d_plan() {
+    static const S2dPlan plan = [] {
+        S2dPlan p{};
+        for (int q = 0; q < 6; ++q) {
+            alignas(64) uint16_t index[3][32] = {};
+            uint32_t lanes[3] = {};
+            for (int l = 0; l < 32; ++l) {
+                const int o = 32 * q + l, j = o / 12, k = o % 12;     // output pixel and channel in the half
+                const int row = (k / 6) * 3 + k % 3, x = 2 * j + k / 3 % 2;  // source row (a, c), column
+                index[row / 2][l] = uint16_t((row % 2) * 32 + x);
+                lanes[row / 2] |= 1u << l;
+            }
+            for (int r = 0; r < 3; ++r) {
+                p.index[q][r] = _mm512_load_si512(index[r]);
+                p.lanes[q][r] = lanes[r];
+            }
+        }
+        return p;
+    }();
+    return plan;
+}
+
+inline __m512i bf16_of_32_bytes(const uint8_t* x, __m512 scale) {
+    const __m512 lo = _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(x))));
+    const __m512 hi = _mm512_cvtepi32_ps(_mm512_cvtepu8_epi32(_mm_loadu_si128(reinterpret_cast<const __m128i*>(x + 16))));
+    return reinterpret_cast<__m512i>(_mm512_cvtne2ps_pbh(_mm512_mul_ps(hi, scale), _mm512_mul_ps(lo, scale)));
+}
+
+void images_to_s2d_w64(const uint8_t* __restrict__ x, int N, int H, float scale, uint16_t* __restrict__ out) {
+    const S2dPlan& p = s2d_plan();
+    const long plane = long(H) * 64;
+    const __m512 vscale = _mm512_set1_ps(scale);
+    for (int n = 0; n < N; ++n)
+        for (int i = 0; i < H / 2; ++i) {
+            uint16_t* o = out + (long(n) * (H / 2) + i) * 32 * 12;
+            for (int h = 0; h < 2; ++h) {  // output pixels 16 h .. 16 h + 15 read source columns 32 h .. 32 h + 31
+                __m512i rows[6];
+                for (int a = 0; a < 2; ++a)
+                    for (int c = 0; c < 3; ++c)
+                        rows[a * 3 + c] = bf16_of_32_bytes(x + (long(n) * 3 + c) * plane + (2 * i + a) * 64 + 32 * h,
+                                                           vscale);
+                for (int q = 0; q < 6; ++q) {
+                    __m512i v = _mm512_permutex2var_epi16(rows[0], p.index[q][0], rows[1]);
+                    v = _mm512_mask_blend_epi16(p.lanes[q][1], v, _mm512_permutex2var_epi16(rows[2], p.index[q][1], rows[3]));
+                    v = _mm512_mask_blend_epi16(p.lanes[q][2], v, _mm512_permutex2var_epi16(rows[4], p.index[q][2], rows[5]));
+                    _mm512_storeu_si512(o + 192 * h + 32 * q, v);
+                }
+            }
+        }
+}
+#endif
+
 template <typename T>
 void images_to_s2d(const uint8_t* __restrict__ x, int N, int H, int W, float scale, T* __restrict__ out) {
+#if defined(__AVX512BW__) && defined(__AVX512BF16__)
+    if constexpr (std::is_same_v<T, uint16_t>)
+        if (W == 64) return images_to_s2d_w64(x, N, H, scale, out);
+#endif
     const long plane = long(H) * W;
     const int Ho = H / 2, Wo = W / 2;
     for (int n = 0; n < N; ++n)

@@ -8,6 +8,7 @@ says whether it built; DoubleDQN falls back to the Python path when it did not.
 from __future__ import annotations
 
 import hashlib
+import os
 from functools import lru_cache
 
 import torch
@@ -28,6 +29,7 @@ def _ops():
                                      torch.__version__.encode(), _cpu_flags().encode()])).hexdigest()[:16]
     folder = cache_root() / "kernels" / f"update-{key}"
     folder.mkdir(parents=True, exist_ok=True)
+    _ninja_on_path()
     try:
         cpp_extension.load(name="mjfrontal_update", sources=[str(UPDATE_SOURCE), str(SOURCE)],
                            extra_cflags=CFLAGS, build_directory=str(folder), is_python_module=False,
@@ -35,6 +37,18 @@ def _ops():
     except (RuntimeError, OSError, ImportError) as e:  # a compiler error, or no ninja
         raise KernelBuildError(f"cannot build the C++ update from {UPDATE_SOURCE}: {e}") from e
     return torch.ops.mjfrontal
+
+
+def _ninja_on_path() -> None:
+    """cpp_extension runs ``ninja`` from $PATH; the ninja package's binary may not be there (a venv's bin
+    folder when the venv is not activated)."""
+    try:
+        import ninja
+    except ImportError:
+        return
+    path = os.environ.get("PATH", "")
+    if ninja.BIN_DIR not in path.split(os.pathsep):
+        os.environ["PATH"] = os.pathsep.join([ninja.BIN_DIR, path]) if path else ninja.BIN_DIR
 
 
 def available() -> bool:

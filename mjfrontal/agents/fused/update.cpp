@@ -44,6 +44,10 @@ constexpr auto kCL = at::MemoryFormat::ChannelsLast;
 template <typename T>
 T* ptr(const Tensor& t) { return reinterpret_cast<T*>(t.data_ptr()); }
 bool bf16(const Tensor& t) { return t.scalar_type() == at::kBFloat16; }
+// t.detach().float().contiguous() as the kernels read it: t itself when it already is (no dispatch)
+Tensor floats(const Tensor& t) {
+    return t.scalar_type() == at::kFloat && t.is_contiguous() ? t : t.to(at::kFloat).contiguous();
+}
 
 // One long-lived thread running submitted jobs in order (the Python path's ThreadPoolExecutor(1)).
 class Worker {
@@ -120,26 +124,38 @@ Tensor images_s2d(const Tensor& all, const Tensor& rows, at::ScalarType dtype) {
     return out;
 }
 
-// One conv block's modules, from the flat list the Python side passes (DoubleDQN._native_params).
+// One conv block's modules (all strides are 1: the first conv runs as its space-to-depth form).
 struct Block {
     Tensor weight, bias, gamma, beta, running_mean, running_var, num_batches_tracked;
-    int stride;
 };
+
+// The blocks and dense tensors of native.online_tensors' flat list: 7 per block, then weight and bias pairs.
+std::pair<std::vector<Block>, std::vector<Tensor>> network(const std::vector<Tensor>& online) {
+    TORCH_CHECK(online.size() >= 23 && online.size() % 2 == 1, "expected 3 blocks of 7 tensors and dense pairs, got ",
+                online.size(), " tensors");
+    std::vector<Block> blocks;
+    for (int i = 0; i < 3; ++i) {
+        const Tensor* t = &online[7 * i];
+        blocks.push_back({t[0], t[1], t[2], t[3], t[4], t[5], t[6]});
+    }
+    return {blocks, {online.begin() + 21, online.end()}};
+}
 
 // fused.conv_weights(conv, dtype, s2d, bn if fold else None)
 std::pair<Tensor, Tensor> conv_weights(const Block& b, at::ScalarType dtype, bool s2d, bool fold, double eps) {
-    Tensor w = b.weight.detach().contiguous(kCL);
+    Tensor w = b.weight.contiguous(kCL);
     const int o = w.size(0), i = w.size(1), k = w.size(2);
     auto opts = at::TensorOptions().dtype(dtype);
-    Tensor w_out = s2d ? at::empty({o, 12, 3, 3}, opts.memory_format(kCL)) : at::empty(w.sizes(), opts.memory_format(kCL));
+    const std::vector<int64_t> shape = s2d ? std::vector<int64_t>{o, 12, 3, 3} : w.sizes().vec();
+    Tensor w_out = at::empty(shape, opts.memory_format(kCL));
     Tensor b_out = at::empty({o}, opts);
-    Tensor bias = b.bias.detach().contiguous();
+    Tensor bias = b.bias.contiguous();
     Tensor stats[4];
     const float* sp[4] = {nullptr, nullptr, nullptr, nullptr};
     if (fold) {
         const Tensor* src[4] = {&b.gamma, &b.beta, &b.running_mean, &b.running_var};
         for (int j = 0; j < 4; ++j) {
-            stats[j] = src[j]->detach().to(at::kFloat).contiguous();
+            stats[j] = floats(*src[j]);
             sp[j] = ptr<float>(stats[j]);
         }
     }
@@ -188,19 +204,18 @@ Tensor inference(Tensor x, const std::vector<std::pair<Tensor, Tensor>>& folded,
     return x;
 }
 
-std::vector<Tensor> conv_backward(const Tensor& dy, const Tensor& x, const Tensor& w, int stride,
-                                  std::array<bool, 3> mask) {
+std::vector<Tensor> conv_backward(const Tensor& dy, const Tensor& x, const Tensor& w, std::array<bool, 3> mask) {
     c10::optional<at::IntArrayRef> bias_sizes;
     std::vector<int64_t> sizes{w.size(0)};
     if (mask[2]) bias_sizes = at::IntArrayRef(sizes);
-    auto [dx, dw, db] = at::convolution_backward(dy, x, w, bias_sizes, {stride, stride}, {0, 0}, {1, 1}, false,
-                                                 {0, 0}, 1, mask);
+    auto [dx, dw, db] = at::convolution_backward(dy, x, w, bias_sizes, {1, 1}, {0, 0}, {1, 1}, false, {0, 0}, 1, mask);
     return {dx, dw, db};
 }
 
 // _set_grad in fused/training.py, for a parameter without a gradient yet
 Tensor as_grad(const Tensor& param, const Tensor& grad) {
-    return grad.to(param.scalar_type()).contiguous(grad.dim() == 4 ? kCL : at::MemoryFormat::Contiguous);
+    Tensor g = grad.scalar_type() == param.scalar_type() ? grad : grad.to(param.scalar_type());
+    return g.contiguous(grad.dim() == 4 ? kCL : at::MemoryFormat::Contiguous);
 }
 
 // _s2d_weight_grad in fused/training.py
@@ -211,10 +226,110 @@ Tensor s2d_weight_grad(const Tensor& g) {
         .index({Slice(), Slice(), Slice(0, 5), Slice(0, 5)});
 }
 
-struct Saved {
-    Tensor x, w, y, slots, mean, var, invstd;
-    int stride;
+// What the training forward keeps for the backward (ConvBlocksTraining._saved, DenseTraining._inputs).
+struct Forward {
+    std::vector<Tensor> x, w, y, slots, mean, var, invstd;  // per conv block
+    std::vector<Tensor> dense_inputs;
+    std::vector<int64_t> maps;  // the last block's output shape (N, C, H, W)
+    Tensor q_all;
 };
+
+// ConvBlocksTraining.forward then DenseTraining.forward: batch statistics, running statistics untouched.
+Forward train_forward(Tensor x, const std::vector<Block>& blocks, const std::vector<Tensor>& dense,
+                      at::ScalarType dtype, double eps) {
+    Forward f;
+    for (size_t i = 0; i < blocks.size(); ++i) {
+        auto [w, b] = conv_weights(blocks[i], dtype, i == 0, false, eps);
+        Tensor y = at::conv2d(x, w, b, {1, 1}).contiguous(kCL);
+        const int n = y.size(0), c = y.size(1), h = y.size(2), wd = y.size(3);
+        Tensor out = pooled_like(y, y.scalar_type());
+        Tensor slots = at::empty(out.sizes(), at::TensorOptions().dtype(at::kShort).memory_format(kCL));
+        Tensor mean = at::empty({c}), var = at::empty({c}), invstd = at::empty({c});
+        Tensor g = floats(blocks[i].gamma), be = floats(blocks[i].beta);
+        if (bf16(y))
+            mjf_forward_train_bf16(ptr<uint16_t>(y), n, h, wd, c, ptr<float>(g), ptr<float>(be), float(eps),
+                                   ptr<uint16_t>(out), ptr<float>(mean), ptr<float>(var), ptr<float>(invstd),
+                                   ptr<uint16_t>(slots));
+        else
+            mjf_forward_train_f32(ptr<float>(y), n, h, wd, c, ptr<float>(g), ptr<float>(be), float(eps),
+                                  ptr<float>(out), ptr<float>(mean), ptr<float>(var), ptr<float>(invstd),
+                                  ptr<uint16_t>(slots));
+        f.x.push_back(x), f.w.push_back(w), f.y.push_back(y), f.slots.push_back(slots);
+        f.mean.push_back(mean), f.var.push_back(var), f.invstd.push_back(invstd);
+        x = out;
+    }
+    f.maps = x.sizes().vec();
+    Tensor h = flatten_maps(x);
+    const size_t layers = dense.size() / 2;
+    for (size_t i = 0; i < layers; ++i) {
+        f.dense_inputs.push_back(h);
+        h = at::addmm(dense[2 * i + 1], h, dense[2 * i].t());
+        if (i + 1 < layers) h = at::relu(h);
+    }
+    f.q_all = h;
+    return f;
+}
+
+// ConvBlocksTraining.commit_running_stats (fused.update_running_stats)
+void commit_running_stats(const std::vector<Block>& blocks, const Forward& f, double momentum) {
+    for (size_t i = 0; i < blocks.size(); ++i) {
+        const int64_t count = f.y[i].numel() / f.y[i].size(1);
+        blocks[i].num_batches_tracked.add_(1);
+        blocks[i].running_mean.lerp_(f.mean[i], momentum);
+        blocks[i].running_var.lerp_(f.var[i] * (double(count) / double(std::max<int64_t>(count - 1, 1))), momentum);
+    }
+}
+
+// DenseTraining.backward: the dense gradients (weight, bias per layer) and the maps' gradient.
+Tensor dense_backward(Tensor grad, const std::vector<Tensor>& dense, const Forward& f, std::vector<Tensor>& grads) {
+    for (size_t i = dense.size() / 2; i-- > 0;) {
+        const Tensor& weight = dense[2 * i];
+        grads[2 * i] = as_grad(weight, grad.t().mm(f.dense_inputs[i]));  // mm_mat2_backward's order
+        grads[2 * i + 1] = as_grad(dense[2 * i + 1], grad.sum(0));
+        grad = grad.mm(weight);
+        if (i > 0) grad = at::threshold_backward(grad, f.dense_inputs[i], 0);
+    }
+    const auto& m = f.maps;
+    return grad.reshape({m[0], m[2], m[3], m[1]}).permute({0, 3, 1, 2});
+}
+
+// ConvBlocksTraining.backward: per block weight, bias, gamma, beta gradients; the upper convs' weight
+// gradients on the worker (when threaded) while this thread carries the input gradients down.
+std::vector<Tensor> conv_backward_all(Tensor grad, const std::vector<Block>& blocks, const Forward& f, bool threaded) {
+    std::vector<Tensor> grads(4 * blocks.size());
+    std::vector<std::future<std::vector<Tensor>>> jobs(blocks.size());
+    std::vector<std::vector<Tensor>> weight_grads(blocks.size());
+    for (int i = int(blocks.size()) - 1; i >= 0; --i) {
+        const Tensor& y = f.y[i];
+        Tensor gout = grad.to(y.scalar_type()).contiguous(kCL);
+        const int n = y.size(0), c = y.size(1), h = y.size(2), w = y.size(3);
+        Tensor dy = at::empty_like(y, kCL), dgamma = at::empty({c}), dbeta = at::empty({c});
+        Tensor g = floats(blocks[i].gamma);
+        if (bf16(y))
+            mjf_backward_train_bf16(ptr<uint16_t>(y), ptr<uint16_t>(gout), ptr<uint16_t>(f.slots[i]), n, h, w, c,
+                                    ptr<float>(g), ptr<float>(f.mean[i]), ptr<float>(f.invstd[i]),
+                                    ptr<uint16_t>(dy), ptr<float>(dgamma), ptr<float>(dbeta));
+        else
+            mjf_backward_train_f32(ptr<float>(y), ptr<float>(gout), ptr<uint16_t>(f.slots[i]), n, h, w, c,
+                                   ptr<float>(g), ptr<float>(f.mean[i]), ptr<float>(f.invstd[i]), ptr<float>(dy),
+                                   ptr<float>(dgamma), ptr<float>(dbeta));
+        grads[4 * i + 2] = as_grad(blocks[i].gamma, dgamma);
+        grads[4 * i + 3] = as_grad(blocks[i].beta, dbeta);
+        Tensor x = f.x[i], wt = f.w[i];
+        if (threaded && i > 0)
+            jobs[i] = worker().submit([dy, x, wt] { return conv_backward(dy, x, wt, {false, true, true}); });
+        else
+            weight_grads[i] = conv_backward(dy, x, wt, {false, true, true});
+        if (i > 0) grad = conv_backward(dy, x, wt, {true, false, false})[0];
+    }
+    for (size_t i = 0; i < blocks.size(); ++i) {
+        if (jobs[i].valid()) weight_grads[i] = jobs[i].get();
+        const Tensor& dw = weight_grads[i][1];
+        grads[4 * i] = as_grad(blocks[i].weight, i == 0 ? s2d_weight_grad(dw) : dw);
+        grads[4 * i + 1] = as_grad(blocks[i].bias, weight_grads[i][2]);
+    }
+    return grads;
+}
 
 // FusedRMSprop.step over params with these gradients and state (square averages, step counts).
 void rmsprop_step(const std::vector<Tensor>& params, const std::vector<Tensor>& grads_in,
@@ -227,7 +342,9 @@ void rmsprop_step(const std::vector<Tensor>& params, const std::vector<Tensor>& 
     std::vector<long> sizes(n);
     for (int i = 0; i < n; ++i) {
         TORCH_CHECK(square_avgs[i].strides() == params[i].strides(), "square_avg and parameter layouts differ");
-        grads[i] = grads_in[i].strides() == params[i].strides() ? grads_in[i] : at::empty_like(params[i]).copy_(grads_in[i]);
+        // the kernel walks parameter, gradient and state in memory order: all in the parameter's layout
+        const bool same = grads_in[i].strides() == params[i].strides();
+        grads[i] = same ? grads_in[i] : at::empty_like(params[i]).copy_(grads_in[i]);
         p[i] = ptr<float>(params[i]);
         sa[i] = ptr<float>(square_avgs[i]);
         g[i] = ptr<float>(grads[i]);
@@ -243,11 +360,33 @@ void rmsprop_step(const std::vector<Tensor>& params, const std::vector<Tensor>& 
     }
 }
 
-// update(...) -> [loss, dW/db of each conv, dgamma/dbeta of each batch norm, dW/db of each dense layer]
-// in the order of `online` (Block fields weight, bias, gamma, beta per block, then the dense pairs).
-// With `square_avgs` (FusedRMSprop's state, in that order too) the optimizer step is taken here as well.
-// `observations`, `next_observations`: the replay buffer's images (n, 3, H, W), of which `inds` are the batch
-// and `missing` the target cache's entries to evaluate.
+// The double-Q target (DoubleDQN._td_job, td_target): the target cache's `missing` entries evaluated with
+// the target network (`target`: its folded conv weights and biases, then its dense pairs), the online
+// network's inference weights folded from the running statistics as they are before the training forward.
+Tensor td_target(const Tensor& next_observations, const Tensor& inds, const Tensor& missing, Tensor& tq,
+                 const std::vector<Tensor>& target, const std::vector<Block>& blocks, const std::vector<Tensor>& dense,
+                 const Tensor& rewards, const Tensor& dones, double gamma, at::ScalarType dtype, double eps) {
+    if (missing.numel() > 0) {
+        TORCH_CHECK(target.size() == 6 + dense.size(), "the target network's tensors do not match the online one's");
+        std::vector<std::pair<Tensor, Tensor>> target_folded;
+        for (int i = 0; i < 3; ++i) target_folded.emplace_back(target[2 * i], target[2 * i + 1]);
+        Tensor q = inference(images_s2d(next_observations, missing, dtype), target_folded,
+                             {target.begin() + 6, target.end()});
+        tq.index_put_({missing}, q.to(at::kFloat));
+    }
+    Tensor next_q_target = tq.index({inds});
+    std::vector<std::pair<Tensor, Tensor>> folded;
+    for (size_t i = 0; i < blocks.size(); ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, eps));
+    Tensor next_actions = inference(images_s2d(next_observations, inds, dtype), folded, dense).argmax(1, true);
+    Tensor next_q = next_q_target.to(at::kFloat).gather(1, next_actions);
+    return rewards + at::rsub(dones, 1) * gamma * next_q;
+}
+
+// DoubleDQN._train's update in one call. `observations`, `next_observations`: the replay buffer's images
+// (n, 3, H, W), of which `inds` are the batch; `tq`: the target cache, its `missing` entries filled here.
+// Returns [loss, then per block conv weight, bias, batch-norm weight, bias, then per dense layer weight,
+// bias gradients] (native.trained_parameters' order). With `square_avgs` (FusedRMSprop's state, in that
+// order too) the optimizer step is taken here as well.
 std::vector<Tensor> update(const Tensor& observations, const Tensor& next_observations, const Tensor& actions,
                            const Tensor& rewards, const Tensor& dones, const Tensor& inds, const Tensor& missing,
                            Tensor tq, std::vector<Tensor> online, std::vector<Tensor> target, Tensor stats,
@@ -256,141 +395,37 @@ std::vector<Tensor> update(const Tensor& observations, const Tensor& next_observ
                            double alpha, double rms_eps) {
     at::NoGradGuard no_grad;
     const at::ScalarType dtype = conv_bf16 ? at::kBFloat16 : at::kFloat;
-    std::vector<Block> blocks;
-    for (int i = 0; i < 3; ++i) {
-        const Tensor* t = &online[7 * i];
-        blocks.push_back({t[0], t[1], t[2], t[3], t[4], t[5], t[6], 1});
-    }
-    std::vector<Tensor> dense(online.begin() + 21, online.end());
-
-    // The double-Q target (DoubleDQN._td_job): the target cache's missing entries, the online network's
-    // inference weights folded from the running statistics as they are before this update's forward.
-    auto td_job = [&]() -> Tensor {
-        if (missing.numel() > 0) {
-            std::vector<std::pair<Tensor, Tensor>> tfold;
-            for (int i = 0; i < 3; ++i) tfold.emplace_back(target[2 * i], target[2 * i + 1]);
-            std::vector<Tensor> tdense(target.begin() + 6, target.end());
-            Tensor q = inference(images_s2d(next_observations, missing, dtype), tfold, tdense).to(at::kFloat);
-            tq.index_put_({missing}, q);
-        }
-        Tensor next_q_target = tq.index({inds});
-        std::vector<std::pair<Tensor, Tensor>> folded;
-        for (int i = 0; i < 3; ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, bn_eps));
-        Tensor next_actions = inference(images_s2d(next_observations, inds, dtype), folded, dense).argmax(1, true);
-        Tensor next_q = next_q_target.to(at::kFloat).gather(1, next_actions);
-        return rewards + at::rsub(dones, 1) * gamma * next_q;
+    const auto [blocks, dense] = network(online);
+    auto target_job = [&] {
+        return td_target(next_observations, inds, missing, tq, target, blocks, dense, rewards, dones, gamma, dtype,
+                         bn_eps);
     };
     std::future<Tensor> pending;
     Tensor target_q;
     if (threaded)
-        pending = worker().submit(td_job);
+        pending = worker().submit(target_job);
     else
-        target_q = td_job();
-
-    // The training forward (ConvBlocksTraining.forward, DenseTraining.forward), batch statistics.
-    std::vector<Saved> saved;
-    Tensor x = images_s2d(observations, inds, dtype);
-    for (int i = 0; i < 3; ++i) {
-        auto [w, b] = conv_weights(blocks[i], dtype, i == 0, false, bn_eps);
-        Tensor y = at::conv2d(x, w, b, {1, 1}).contiguous(kCL);
-        const int n = y.size(0), c = y.size(1), h = y.size(2), wd = y.size(3);
-        Tensor out = pooled_like(y, y.scalar_type());
-        Tensor slots = at::empty(out.sizes(), at::TensorOptions().dtype(at::kShort).memory_format(kCL));
-        Tensor mean = at::empty({c}), var = at::empty({c}), invstd = at::empty({c});
-        Tensor g = blocks[i].gamma.detach().to(at::kFloat).contiguous();
-        Tensor be = blocks[i].beta.detach().to(at::kFloat).contiguous();
-        if (bf16(y))
-            mjf_forward_train_bf16(ptr<uint16_t>(y), n, h, wd, c, ptr<float>(g), ptr<float>(be), float(bn_eps),
-                                   ptr<uint16_t>(out), ptr<float>(mean), ptr<float>(var), ptr<float>(invstd),
-                                   ptr<uint16_t>(slots));
-        else
-            mjf_forward_train_f32(ptr<float>(y), n, h, wd, c, ptr<float>(g), ptr<float>(be), float(bn_eps),
-                                  ptr<float>(out), ptr<float>(mean), ptr<float>(var), ptr<float>(invstd),
-                                  ptr<uint16_t>(slots));
-        saved.push_back({x, w, y, slots, mean, var, invstd, 1});
-        x = out;
+        target_q = target_job();
+    Forward f;
+    try {
+        f = train_forward(images_s2d(observations, inds, dtype), blocks, dense, dtype, bn_eps);
+    } catch (...) {
+        if (pending.valid()) pending.wait();  // the job reads this frame's tensors
+        throw;
     }
-    const auto maps = x.sizes().vec();
-    std::vector<Tensor> inputs;
-    Tensor h = flatten_maps(x);
-    const size_t layers = dense.size() / 2;
-    for (size_t i = 0; i < layers; ++i) {
-        inputs.push_back(h);
-        h = at::addmm(dense[2 * i + 1], h, dense[2 * i].t());
-        if (i + 1 < layers) h = at::relu(h);
-    }
-    Tensor q_all = h;
     if (threaded) target_q = pending.get();
-
-    // commit_running_stats: after the target job folded the old ones
-    for (int i = 0; i < 3; ++i) {
-        const Block& b = blocks[i];
-        const int64_t count = saved[i].y.numel() / saved[i].y.size(1);
-        b.num_batches_tracked.add_(1);
-        b.running_mean.lerp_(saved[i].mean, bn_momentum);
-        b.running_var.lerp_(saved[i].var * (double(count) / double(std::max<int64_t>(count - 1, 1))), bn_momentum);
-    }
+    commit_running_stats(blocks, f, bn_momentum);  // after the target job folded the old ones
 
     // DoubleDQN._fused_backward: Huber loss and gather, then the dense and conv stacks
-    Tensor q = q_all.gather(1, actions);
+    Tensor q = f.q_all.gather(1, actions);
     Tensor loss = at::huber_loss(q, target_q, at::Reduction::Mean, huber_delta);
     Tensor grad_q = at::huber_loss_backward(at::ones_like(loss), q, target_q, at::Reduction::Mean, huber_delta);
-    Tensor grad = at::zeros_like(q_all).scatter_add_(1, actions, grad_q);
     std::vector<Tensor> dense_grads(dense.size());
-    for (size_t i = layers; i-- > 0;) {
-        const Tensor& weight = dense[2 * i];
-        dense_grads[2 * i] = as_grad(weight, grad.t().mm(inputs[i]));
-        dense_grads[2 * i + 1] = as_grad(dense[2 * i + 1], grad.sum(0));
-        grad = grad.mm(weight);
-        if (i > 0) grad = at::threshold_backward(grad, inputs[i], 0);
-    }
-    grad = grad.reshape({maps[0], maps[2], maps[3], maps[1]}).permute({0, 3, 1, 2});
-
-    std::vector<Tensor> conv_grads(12);
-    std::future<std::vector<Tensor>> weight_jobs[3];
-    std::vector<Tensor> first;
-    for (int i = 2; i >= 0; --i) {
-        const Saved& s = saved[i];
-        const Block& b = blocks[i];
-        Tensor gout = grad.to(s.y.scalar_type()).contiguous(kCL);
-        const int n = s.y.size(0), c = s.y.size(1), hh = s.y.size(2), wd = s.y.size(3);
-        Tensor dy = at::empty_like(s.y, kCL), dgamma = at::empty({c}), dbeta = at::empty({c});
-        Tensor g = b.gamma.detach().to(at::kFloat).contiguous();
-        if (bf16(s.y))
-            mjf_backward_train_bf16(ptr<uint16_t>(s.y), ptr<uint16_t>(gout), ptr<uint16_t>(s.slots), n, hh, wd, c,
-                                    ptr<float>(g), ptr<float>(s.mean), ptr<float>(s.invstd), ptr<uint16_t>(dy),
-                                    ptr<float>(dgamma), ptr<float>(dbeta));
-        else
-            mjf_backward_train_f32(ptr<float>(s.y), ptr<float>(gout), ptr<uint16_t>(s.slots), n, hh, wd, c,
-                                   ptr<float>(g), ptr<float>(s.mean), ptr<float>(s.invstd), ptr<float>(dy),
-                                   ptr<float>(dgamma), ptr<float>(dbeta));
-        conv_grads[4 * i + 2] = as_grad(b.gamma, dgamma);
-        conv_grads[4 * i + 3] = as_grad(b.beta, dbeta);
-        if (threaded && i > 0) {
-            Tensor x_i = s.x, w_i = s.w;
-            int stride = s.stride;
-            weight_jobs[i] = worker().submit([dy, x_i, w_i, stride] {
-                return conv_backward(dy, x_i, w_i, stride, {false, true, true});
-            });
-        } else {
-            auto r = conv_backward(dy, s.x, s.w, s.stride, {false, true, true});
-            if (i == 0) first = r; else { conv_grads[4 * i] = as_grad(b.weight, r[1]); conv_grads[4 * i + 1] = as_grad(b.bias, r[2]); }
-        }
-        if (i > 0) grad = conv_backward(dy, s.x, s.w, s.stride, {true, false, false})[0];
-    }
-    conv_grads[0] = as_grad(blocks[0].weight, s2d_weight_grad(first[1]));
-    conv_grads[1] = as_grad(blocks[0].bias, first[2]);
-    for (int i = 1; i < 3; ++i)
-        if (weight_jobs[i].valid()) {
-            auto r = weight_jobs[i].get();
-            conv_grads[4 * i] = as_grad(blocks[i].weight, r[1]);
-            conv_grads[4 * i + 1] = as_grad(blocks[i].bias, r[2]);
-        }
-
-    stats.add_(at::stack({loss, std::get<0>(q_all.max(1)).mean(), at::ones({})}));
+    Tensor grad_maps = dense_backward(at::zeros_like(f.q_all).scatter_add_(1, actions, grad_q), dense, f, dense_grads);
     std::vector<Tensor> result{loss};
-    result.insert(result.end(), conv_grads.begin(), conv_grads.end());
-    result.insert(result.end(), dense_grads.begin(), dense_grads.end());
+    for (const auto& g : {conv_backward_all(grad_maps, blocks, f, threaded), dense_grads})
+        result.insert(result.end(), g.begin(), g.end());
+    stats.add_(at::stack({loss, std::get<0>(f.q_all.max(1)).mean(), at::ones({})}));
     if (!square_avgs.empty()) {
         std::vector<Tensor> params;
         for (const Block& b : blocks) params.insert(params.end(), {b.weight, b.bias, b.gamma, b.beta});
@@ -400,16 +435,14 @@ std::vector<Tensor> update(const Tensor& observations, const Tensor& next_observ
     return result;
 }
 
-// TableIExtractor.inference then the Q head on uint8 observations: the online network's greedy actions
+// TableIExtractor.inference then the Q head, on uint8 observations: the online network's greedy actions
 Tensor q_values(const Tensor& obs, std::vector<Tensor> online, double bn_eps, bool conv_bf16) {
     at::NoGradGuard no_grad;
     const at::ScalarType dtype = conv_bf16 ? at::kBFloat16 : at::kFloat;
+    const auto [blocks, dense] = network(online);
     std::vector<std::pair<Tensor, Tensor>> folded;
-    for (int i = 0; i < 3; ++i) {
-        const Tensor* t = &online[7 * i];
-        folded.push_back(conv_weights({t[0], t[1], t[2], t[3], t[4], t[5], t[6], 1}, dtype, i == 0, true, bn_eps));
-    }
-    return inference(images_s2d(obs, dtype), folded, {online.begin() + 21, online.end()});
+    for (size_t i = 0; i < blocks.size(); ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, bn_eps));
+    return inference(images_s2d(obs, dtype), folded, dense);
 }
 
 }  // namespace
