@@ -84,6 +84,19 @@ def test_pool_relu_and_image_conversion_are_exact():
         assert torch.equal(ours, ref) and ours.stride() == ref.stride()
 
 
+@pytest.mark.parametrize("w", [64, 10])  # 64: the observations' width (AVX-512 path where the CPU has it)
+@pytest.mark.parametrize("dtype", [torch.float32, torch.bfloat16])
+def test_space_to_depth_conversion_is_exact(dtype, w):
+    obs = torch.randint(0, 256, (3, 3, 8, w), dtype=torch.uint8)
+    obs[0, :, 0, :3] = torch.tensor([0, 255, 128], dtype=torch.uint8)
+    scaled = obs.to(torch.float32).mul(1 / 255).to(dtype)  # float(u8) * scale, then one rounding
+    n = obs.shape[0]
+    ref = F.pixel_unshuffle(scaled, 2).reshape(n, 3, 2, 2, 4, w // 2).permute(0, 2, 3, 1, 4, 5)
+    ref = ref.reshape(n, 12, 4, w // 2)  # channel (2a + b) 3 + c holds pixel (2i + a, 2j + b) of colour c
+    ours = fused.images_to_nhwc(obs, dtype, 1 / 255, s2d=True)
+    assert torch.equal(ours, ref) and ours.is_contiguous(memory_format=torch.channels_last)
+
+
 def test_space_to_depth_conv_is_the_stride_2_conv():
     obs = torch.randint(0, 256, (4, 3, 64, 64), dtype=torch.uint8)
     weight = torch.randn(16, 3, 5, 5, dtype=torch.float64, requires_grad=True)

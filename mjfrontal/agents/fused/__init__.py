@@ -5,7 +5,8 @@ torch runs batch norm, max-pool and relu as separate passes, and its channels-la
 first two are slow on a CPU: on the paper preset's batch of 32 they cost more than the convolutions. Here
 each direction is one pass over the conv output (``block.cpp``). The library is compiled on first use with
 the machine's C++ compiler into the cache folder and loaded with ctypes; ``available()`` says whether that
-worked, and callers fall back to torch's modules when it did not.
+worked, and callers fall back to torch's modules when it did not. :mod:`.native` builds the same kernels
+into a torch extension with the whole DQN update around them (``update.cpp``).
 """
 from __future__ import annotations
 
