@@ -7,7 +7,7 @@ import pytest
 import torch
 
 from mjfrontal.agents.fused import native
-from mjfrontal.training.config import get_preset
+from mjfrontal.training.config import get_preset, torch_threads
 from mjfrontal.training.dqn import make_env, make_model
 
 # a user without a compiler (or ninja) skips these; CI has both, so there a failed build fails them
@@ -29,6 +29,10 @@ def _trained(faces, steps: int, **overrides):
 
 @pytest.mark.parametrize("td_thread", [False, True], ids=["sequential", "worker-thread"])
 def test_native_update_is_the_python_fused_update_bit_for_bit(faces, td_thread):
+    # The worker thread outlives a run: one trained with two torch threads first must not leave it at two
+    # (a second thread changes oneDNN's sums), as the Python path's per-model thread pool never is.
+    with torch_threads(2):
+        _trained(faces, 120, td_thread=True, native=True)
     # 300 smoke steps: 200 updates, two target updates (the cache refilled), greedy actions from the C++ side
     python, cpp = (_trained(faces, 300, td_thread=td_thread, native=flag) for flag in (False, True))
     assert not python.native and cpp.native

@@ -202,6 +202,23 @@ def to_table_i(q_network) -> TableINet:
     return net.eval()
 
 
+class _TorchThreadPool(ThreadPoolExecutor):
+    """One worker thread whose torch intra-op threads follow the submitting thread's at each job: OpenMP
+    keeps them per thread, so a long-lived worker would keep the count it started with."""
+
+    def __init__(self):
+        super().__init__(1, thread_name_prefix="td-target")
+
+    def submit(self, fn, /, *args, **kwargs):
+        threads = torch.get_num_threads()
+
+        def job():
+            if torch.get_num_threads() != threads:
+                torch.set_num_threads(threads)
+            return fn(*args, **kwargs)
+        return super().submit(job)
+
+
 class DoubleDQN(DQN):
     """SB3's DQN with the double-Q target, and an update kept cheap on a CPU.
 
@@ -230,7 +247,7 @@ class DoubleDQN(DQN):
                  td_thread: bool = False, native: bool | None = None, huber_delta: float = 1.0, **kwargs):
         self.bf16, self.target_cache, self.fused, self.huber_delta = bf16, target_cache, fused, huber_delta
         self.native = native
-        self._td_pool = ThreadPoolExecutor(1, thread_name_prefix="td-target") if td_thread else None
+        self._td_pool = _TorchThreadPool() if td_thread else None
         super().__init__(*args, **kwargs)
 
     def _setup_model(self) -> None:

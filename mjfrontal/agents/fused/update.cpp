@@ -57,9 +57,13 @@ class Worker {
     auto submit(F f) -> std::future<decltype(f())> {
         auto task = std::make_shared<std::packaged_task<decltype(f())()>>(std::move(f));
         auto result = task->get_future();
-        {
+        const int threads = at::get_num_threads();  // the caller's intra-op threads, now: this thread's are
+        {                                           // its own (OpenMP's are per thread), set when it started
             std::lock_guard<std::mutex> lock(mutex_);
-            jobs_.emplace_back([task] { (*task)(); });
+            jobs_.emplace_back([task, threads] {
+                if (at::get_num_threads() != threads) at::set_num_threads(threads);
+                (*task)();
+            });
         }
         ready_.notify_one();
         return result;
@@ -67,7 +71,7 @@ class Worker {
 
   private:
     void run() {
-        at::init_num_threads();  // what torch's own threads do first: its intra-op setting applies here too
+        at::init_num_threads();  // what torch's own threads do first
         for (;;) {
             std::function<void()> job;
             {
