@@ -379,7 +379,7 @@ class DoubleDQN(DQN):
         return rewards + (1 - dones) * self.gamma * next_q
 
     def train(self, gradient_steps: int, batch_size: int = 100) -> None:
-        if self._td_pool is None:
+        if self._td_pool is None or self.native:  # (the C++ update's worker needs no GIL)
             return self._train(gradient_steps, batch_size)
         # Both threads run short torch ops that drop the GIL only inside their kernels: with Python's
         # default 5 ms switch interval the waiting thread stalls, and the overlap is lost.
