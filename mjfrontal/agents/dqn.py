@@ -271,7 +271,7 @@ class DoubleDQN(DQN):
             self._dense_training = DenseTraining([*extractor.hidden, *self.q_net.q_net])
         plain_buffer = self._vec_normalize_env is None and not self.replay_buffer.optimize_memory_usage
         if self.native is None:
-            self.native = self.fused and self.target_cache and plain_buffer and native.available()
+            self.native = plain_buffer and native.default(self.fused, self.target_cache)
         if self.native and not (self.fused and self.target_cache and plain_buffer):
             raise ValueError("native needs fused and target_cache, a replay buffer without optimize_memory_usage "
                              "and no VecNormalize")

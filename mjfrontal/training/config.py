@@ -122,8 +122,7 @@ class DQNConfig:
                           else self.target_cache),
             fused=fused_kernels.available() if self.fused is None else self.fused)
         if resolved.native is None:
-            native = bool(resolved.fused and resolved.target_cache) and native_update.available()
-            resolved = resolved.replace(native=native)
+            resolved = resolved.replace(native=native_update.default(resolved.fused, resolved.target_cache))
         return resolved
 
     def to_dict(self) -> dict:

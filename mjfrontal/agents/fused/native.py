@@ -60,6 +60,11 @@ def available() -> bool:
     return True
 
 
+def default(fused: bool, target_cache: bool) -> bool:
+    """Whether an update runs natively when not told: it takes the fused update with the target cache."""
+    return bool(fused and target_cache) and available()
+
+
 def dqn_update(*args):
     """``torch.ops.mjfrontal.dqn_update`` (see update.cpp for the arguments)."""
     return _ops().dqn_update(*args)
@@ -94,19 +99,18 @@ def check_network(*q_nets) -> None:
 def online_tensors(q_net) -> list[torch.Tensor]:
     """Per block: conv weight, bias, batch-norm weight, bias, running mean, variance, batches tracked; then
     each dense layer's weight and bias (update.cpp's ``online``)."""
-    blocks, linears = _modules(q_net)
     out = []
-    for conv, bn, _, _ in blocks:
+    for conv, bn, _, _ in _modules(q_net)[0]:
         out += [conv.weight, conv.bias, bn.weight, bn.bias, bn.running_mean, bn.running_var, bn.num_batches_tracked]
-    return out + [t for m in linears for t in (m.weight, m.bias)]
+    return out + dense_parameters(q_net)
 
 
 def trained_parameters(q_net) -> list[torch.Tensor]:
     """The parameters in the order of update.cpp's gradients."""
-    blocks, linears = _modules(q_net)
-    return [t for conv, bn, _, _ in blocks for t in (conv.weight, conv.bias, bn.weight, bn.bias)] + \
-        [t for m in linears for t in (m.weight, m.bias)]
+    convs = [t for conv, bn, _, _ in _modules(q_net)[0] for t in (conv.weight, conv.bias, bn.weight, bn.bias)]
+    return convs + dense_parameters(q_net)
 
 
 def dense_parameters(q_net) -> list[torch.Tensor]:
+    """Each dense layer's weight and bias, the Q head's last."""
     return [t for m in _modules(q_net)[1] for t in (m.weight, m.bias)]

@@ -95,21 +95,8 @@ Worker& worker() {
     return *w;
 }
 
-// fused.images_to_nhwc(x, dtype, 1 / 255, s2d=True)
-Tensor images_s2d(const Tensor& u8, at::ScalarType dtype) {
-    Tensor x = u8.contiguous();
-    const int n = x.size(0), c = x.size(1), h = x.size(2), w = x.size(3);
-    Tensor out = at::empty({n, 12, h / 2, w / 2}, at::TensorOptions().dtype(dtype).memory_format(kCL));
-    const float scale = float(1.0 / 255);
-    if (dtype == at::kBFloat16)
-        mjf_images_to_s2d_bf16(ptr<uint8_t>(x), n, c, h, w, scale, ptr<uint16_t>(out));
-    else
-        mjf_images_to_s2d_f32(ptr<uint8_t>(x), n, c, h, w, scale, ptr<float>(out));
-    return out;
-}
-
-// images_s2d of rows `rows` of `all` (a replay buffer's (n, 3, H, W) images), gathered as converted:
-// the kernel is elementwise, so image by image gives the batch call's values.
+// fused.images_to_nhwc(all[rows], dtype, 1 / 255, s2d=True) for `all` a replay buffer's (n, 3, H, W)
+// images, gathered as converted: the kernel is elementwise, so image by image gives the batch call's values.
 Tensor images_s2d(const Tensor& all, const Tensor& rows, at::ScalarType dtype) {
     TORCH_CHECK(all.is_contiguous() && all.dim() == 4 && all.size(1) == 3, "expected contiguous (n, 3, H, W) images");
     const int n = rows.numel(), c = all.size(1), h = all.size(2), w = all.size(3);
@@ -171,6 +158,14 @@ std::pair<Tensor, Tensor> conv_weights(const Block& b, at::ScalarType dtype, boo
         mjf_conv_weights_f32(ptr<float>(w), ptr<float>(bias), o, k, i, s2d, sp[0], sp[1], sp[2], sp[3], e,
                              ptr<float>(w_out), ptr<float>(b_out));
     return {w_out, b_out};
+}
+
+// TableIExtractor.folded_weights: each block's conv with its running statistics folded in
+std::vector<std::pair<Tensor, Tensor>> folded_weights(const std::vector<Block>& blocks, at::ScalarType dtype,
+                                                      double eps) {
+    std::vector<std::pair<Tensor, Tensor>> folded;
+    for (size_t i = 0; i < blocks.size(); ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, eps));
+    return folded;
 }
 
 Tensor pooled_like(const Tensor& y, at::ScalarType dtype) {
@@ -379,9 +374,8 @@ Tensor td_target(const Tensor& next_observations, const Tensor& inds, const Tens
         tq.index_put_({missing}, q.to(at::kFloat));
     }
     Tensor next_q_target = tq.index({inds});
-    std::vector<std::pair<Tensor, Tensor>> folded;
-    for (size_t i = 0; i < blocks.size(); ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, eps));
-    Tensor next_actions = inference(images_s2d(next_observations, inds, dtype), folded, dense).argmax(1, true);
+    Tensor next_actions = inference(images_s2d(next_observations, inds, dtype), folded_weights(blocks, dtype, eps),
+                                    dense).argmax(1, true);
     Tensor next_q = next_q_target.to(at::kFloat).gather(1, next_actions);
     return rewards + at::rsub(dones, 1) * gamma * next_q;
 }
@@ -444,9 +438,9 @@ Tensor q_values(const Tensor& obs, std::vector<Tensor> online, double bn_eps, bo
     at::NoGradGuard no_grad;
     const at::ScalarType dtype = conv_bf16 ? at::kBFloat16 : at::kFloat;
     const auto [blocks, dense] = network(online);
-    std::vector<std::pair<Tensor, Tensor>> folded;
-    for (size_t i = 0; i < blocks.size(); ++i) folded.push_back(conv_weights(blocks[i], dtype, i == 0, true, bn_eps));
-    return inference(images_s2d(obs, dtype), folded, dense);
+    Tensor images = obs.contiguous();
+    return inference(images_s2d(images, at::arange(images.size(0)), dtype), folded_weights(blocks, dtype, bn_eps),
+                     dense);
 }
 
 }  // namespace
