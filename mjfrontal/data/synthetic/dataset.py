@@ -8,6 +8,7 @@ from ..cache import cache_root
 from ..faceset import FaceSet
 from ..grid import SERIES_PER_PERSON
 from ..hpid import load_hpid
+from .capture import DEFAULT_CAPTURE, Capture
 from .export import export_hpid, person_subject
 from .head import series_variant, subject
 
@@ -23,14 +24,23 @@ def series_heads(persons: int = PERSONS, seed: int = SEED) -> tuple:
 
 
 def load_synthetic(persons: int = PERSONS, seed: int = SEED, cache_dir: str | os.PathLike | None = None,
-                   progress: bool = True) -> FaceSet:
-    """The procedural heads as a FaceSet; the first call renders them into the cache (a progress bar shows)."""
+                   progress: bool = True, capture: Capture = DEFAULT_CAPTURE, workers: int = 1) -> FaceSet:
+    """The procedural heads as a FaceSet; the first call renders them into the cache (a progress bar shows).
+
+    ``workers`` > 1 renders in spawned processes (the caller then needs a ``__main__`` guard); the default
+    renders in this process, which is safe inside any user script or vector-env worker."""
     if not isinstance(persons, int) or persons < 2:
         raise ValueError(f"persons must be an int >= 2 (a train and a test person), got {persons!r}")
-    folder = cache_root(cache_dir) / f"synthetic-v{VERSION}-p{persons}-s{seed}"
+    name = f"synthetic-v{VERSION}-p{persons}-s{seed}"
+    if not capture.is_default:
+        name += f"-c{capture.key()}"
+    folder = cache_root(cache_dir) / name
     if not folder.is_dir():
-        # one process: this runs inside any user script or vector-env worker, where spawning is not safe
-        export_hpid(folder, persons=persons, seed=seed, progress=progress, workers=1)
+        export_hpid(folder, persons=persons, seed=seed, progress=progress, workers=workers, capture=capture)
     faces = load_hpid(folder, cache_dir=cache_dir, progress=progress)
-    return FaceSet(crops=faces.crops, views=faces.views, source=f"synthetic heads ({persons} persons, seed {seed})",
-                   heads=series_heads(persons, seed))
+    # a calibrated capture maps labels to other head rotations: only the billboard of its crops is that
+    # capture, so no live heads for it
+    heads = series_heads(persons, seed) if capture.is_default else None
+    described = "" if capture.is_default else f", capture {capture.key()}"
+    return FaceSet(crops=faces.crops, views=faces.views,
+                   source=f"synthetic heads ({persons} persons, seed {seed}{described})", heads=heads)

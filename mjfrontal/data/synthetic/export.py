@@ -17,6 +17,7 @@ import cv2
 from tqdm.auto import tqdm
 
 from ..grid import POSES, SERIES_PER_PERSON
+from .capture import DEFAULT_CAPTURE, Capture
 from .head import series_variant, subject
 
 JPEG_QUALITY = 90
@@ -29,13 +30,15 @@ def person_subject(person: int, seed: int = 0) -> int:
 
 
 def export_hpid(out: str | os.PathLike, persons: int = 15, seed: int = 0, progress: bool = True, *,
-                workers: int | None = None,
+                workers: int | None = None, capture: Capture = DEFAULT_CAPTURE,
                 callback: Callable[[int, int], None] | None = None) -> Path:
     """Render ``persons`` procedural heads x 2 series x 93 poses into the HPID layout at ``out``.
 
     ``out`` must not exist or be an empty folder; its parent is created if missing. ``workers`` processes
     render in parallel (default: one per CPU, at most one per series). ``callback(person, series)`` is called
-    after each series is written; an exception from it aborts the export. Returns ``out`` as a Path.
+    after each series is written; an exception from it aborts the export. ``capture`` is how the studio
+    photographs each label (``capture.Capture``; a randomised one draws series (p, s)'s session from
+    ``(seed, p, s)``). Returns ``out`` as a Path.
 
     Workers are spawned processes, so a script that calls this with workers > 1 needs the usual
     ``if __name__ == "__main__":`` guard.
@@ -54,7 +57,7 @@ def export_hpid(out: str | os.PathLike, persons: int = 15, seed: int = 0, progre
     try:
         for p in range(1, persons + 1):
             (tmp / f"Person{p:02d}").mkdir()
-        args = [(tmp, p, s, seed) for p, s in jobs]
+        args = [(tmp, p, s, seed, capture) for p, s in jobs]
         if workers == 1:
             _collect(map(_render_series, args), bar, callback)
         else:
@@ -86,13 +89,13 @@ def _collect(done, bar, callback) -> None:
             callback(person, series)
 
 
-def _render_series(job: tuple[Path, int, int, int]) -> tuple[int, int]:
+def _render_series(job: tuple[Path, int, int, int, Capture]) -> tuple[int, int]:
     from .studio import Studio  # imported here so that workers set up their own GL
 
-    root, person, series, seed = job
+    root, person, series, seed, capture = job
     head = series_variant(subject(person_subject(person, seed)), series)
     folder = root / f"Person{person:02d}"
-    with Studio(head) as studio:
+    with Studio(head, capture=capture, session_seed=[seed, person, series]) as studio:
         for index, (tilt, pan) in enumerate(POSES):
             frame, (x, y, w, h) = studio.render(tilt, pan)
             name = f"person{person:02d}{series}{index:02d}{tilt:+d}{pan:+d}"

@@ -16,6 +16,7 @@ import cv2  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
+from .capture import DEFAULT_CAPTURE, Capture  # noqa: E402
 from .head import HeadParams  # noqa: E402
 from .mjcf import FacePoints, add_head  # noqa: E402
 
@@ -41,9 +42,11 @@ def _quat(r: np.ndarray) -> np.ndarray:
     return q
 
 
-def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT,
-                fovy: float = FOVY) -> tuple[mujoco.MjSpec, FacePoints]:
-    """The studio scene: the head at the origin, a plain backdrop, a camera rig with key and fill lamps."""
+def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT, fovy: float = FOVY,
+                session: np.random.Generator | None = None) -> tuple[mujoco.MjSpec, FacePoints]:
+    """The studio scene: the head at the origin, a plain backdrop, a camera rig with key and fill lamps.
+
+    With a ``session`` generator the backdrop and the lamps are drawn from it instead (see ``capture``)."""
     spec = mujoco.MjSpec()
     spec.modelname = "studio"
     vis = spec.visual
@@ -57,14 +60,16 @@ def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT,
     vis.headlight.specular = [0.0] * 3
     spec.stat.extent = 1.0
     vis.map.znear, vis.map.zfar = 0.05, 20.0
+    head = spec.worldbody.add_body(name="head")
+    face = add_head(head, spec, params, prefix="head_")
+    rig = spec.worldbody.add_body(name="rig", mocap=True)
+    rig.add_camera(name="camera", fovy=fovy)
+    if session is not None:
+        _random_session(spec, rig, session)
+        return spec, face
     spec.add_texture(name="backdrop", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=64, height=64,
                      rgb1=list(BACKGROUND), rgb2=list(BACKGROUND))
-    head = spec.worldbody.add_body(name="head")
-    face = add_head(head, spec, params, prefix="head_")
-
-    rig = spec.worldbody.add_body(name="rig", mocap=True)
-    rig.add_camera(name="camera", fovy=fovy)
     a, el = math.radians(params.key_light), math.radians(30)
     # In the rig (camera) frame x is image right, y up, z towards the camera; the head lies along -z.
     key = np.array([-math.sin(a) * math.cos(el), math.sin(el), math.cos(a) * math.cos(el)])
@@ -76,12 +81,44 @@ def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT,
     return spec, face
 
 
+def _random_session(spec: mujoco.MjSpec, rig: mujoco.MjsBody, rng: np.random.Generator) -> None:
+    """A backdrop and lamps drawn from ``rng``: grey level, tint and speckle of the wall; 1-3 lamps."""
+    grey = rng.uniform(0.35, 0.95)
+    tint = 1 + rng.normal(0, 0.04, 3)
+    wall = np.clip(grey * tint, 0, 1)
+    spec.add_texture(name="backdrop", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX,
+                     builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT, width=128, height=128,
+                     rgb1=list(wall), rgb2=list(np.clip(wall * rng.uniform(0.8, 1.1), 0, 1)),
+                     mark=mujoco.mjtMark.mjMARK_RANDOM, random=float(rng.uniform(0.0, 0.08)),
+                     markrgb=list(np.clip(wall * rng.uniform(0.6, 1.2), 0, 1)))
+    vis = spec.visual
+    level = rng.uniform(0.7, 1.3)
+    vis.headlight.ambient = [rng.uniform(0.1, 0.35) * level] * 3
+    vis.headlight.diffuse = [rng.uniform(0.05, 0.3) * level] * 3
+    for i in range(int(rng.integers(1, 4))):
+        a, el = math.radians(rng.uniform(-70, 70)), math.radians(rng.uniform(-20, 60))
+        d = np.array([-math.sin(a) * math.cos(el), math.sin(el), math.cos(a) * math.cos(el)])
+        warmth = rng.uniform(-0.08, 0.08)  # colour temperature: warm (+) or cool (-)
+        colour = np.clip(rng.uniform(0.25, 0.7) * level * np.array([1 + warmth, 1.0, 1 - warmth]), 0, 1)
+        rig.add_light(name=f"lamp{i}", type=mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, dir=list(-d),
+                      diffuse=list(colour), specular=[rng.uniform(0.0, 0.3)] * 3, ambient=[0.0] * 3,
+                      castshadow=False)
+
+
 class Studio:
-    """Renders one head: ``render(tilt, pan)`` gives the RGB frame and the face box (x, y, w, h)."""
+    """Renders one head: ``render(tilt, pan)`` gives the RGB frame and the face box (x, y, w, h).
+
+    ``capture`` says how a label is photographed (``capture.Capture``); with ``capture.randomize`` the
+    session's lamps and wall are drawn from ``session_seed`` (any ``numpy.random.default_rng`` seed)."""
 
     def __init__(self, params: HeadParams, width: int = WIDTH, height: int = HEIGHT,
-                 distance: float = DISTANCE, fovy: float = FOVY):
-        spec, self.face = studio_spec(params, width, height, fovy)
+                 distance: float = DISTANCE, fovy: float = FOVY, capture: Capture = DEFAULT_CAPTURE,
+                 session_seed=None):
+        if capture.randomize and session_seed is None:
+            raise ValueError("a randomised capture needs a session_seed (the series' seed)")
+        self.capture = capture
+        session = np.random.default_rng(session_seed) if capture.randomize else None
+        spec, self.face = studio_spec(params, width, height, fovy, session)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.width, self.height, self.distance = width, height, distance
@@ -93,8 +130,11 @@ class Studio:
                                f"{os.environ.get('MUJOCO_GL')!r}): {err}. Set MUJOCO_GL=egl (or import "
                                "mjfrontal.data.synthetic) before mujoco is first imported.") from err
 
+    def _camera(self, tilt: float, pan: float) -> tuple[np.ndarray, np.ndarray]:
+        return camera_pose(*self.capture.angles(tilt, pan), self.distance)
+
     def render(self, tilt: float, pan: float) -> tuple[np.ndarray, tuple[int, int, int, int]]:
-        pos, rot = camera_pose(tilt, pan, self.distance)
+        pos, rot = self._camera(tilt, pan)
         self.data.mocap_pos[0], self.data.mocap_quat[0] = pos, _quat(rot)
         mujoco.mj_forward(self.model, self.data)
         self._renderer.update_scene(self.data, camera="camera")
@@ -104,7 +144,7 @@ class Studio:
 
     def segmentation(self, tilt: float, pan: float) -> np.ndarray:
         """The geom id seen at each pixel of the frame at (tilt, pan); -1 for the backdrop."""
-        pos, rot = camera_pose(tilt, pan, self.distance)
+        pos, rot = self._camera(tilt, pan)
         self.data.mocap_pos[0], self.data.mocap_quat[0] = pos, _quat(rot)
         mujoco.mj_forward(self.model, self.data)
         self._renderer.enable_segmentation_rendering()
@@ -122,7 +162,7 @@ class Studio:
 
     def project(self, points: np.ndarray, tilt: float, pan: float) -> np.ndarray:
         """Pixel coordinates (column, row) of head-frame points seen from pose (tilt, pan)."""
-        pos, rot = camera_pose(tilt, pan, self.distance)
+        pos, rot = self._camera(tilt, pan)
         c = (np.asarray(points) - pos) @ rot
         depth = -c[:, 2]
         return np.column_stack([0.5 * self.width + self.focal * c[:, 0] / depth,
@@ -130,7 +170,7 @@ class Studio:
 
     def face_box(self, tilt: float, pan: float) -> tuple[int, int, int, int]:
         """The box (centre x, centre y, width, height) round the face points that face the camera."""
-        pos, _ = camera_pose(tilt, pan, self.distance)
+        pos, _ = self._camera(tilt, pan)
         pts, nrm = self.face
         visible = np.einsum("ij,ij->i", nrm, pos - pts) > 0
         uv = self.project(pts[visible] if visible.any() else pts, tilt, pan)  # all: the face is turned away
@@ -139,6 +179,7 @@ class Studio:
         cx, cy = min(max(cx, 1), self.width - 2), min(max(cy, 1), self.height - 2)
         w = x1 - x0
         h = max(y1 - y0, 0.75 * w)  # seen steeply from above the face is flat; HPID's boxes stay squarer
+        w, h = w * self.capture.box_scale, h * self.capture.box_scale
         w = min(int(round(w)), 2 * min(cx, self.width - cx))
         h = min(int(round(h)), 2 * min(cy, self.height - cy))
         return cx, cy, max(w, 2), max(h, 2)
