@@ -1,4 +1,5 @@
-"""Assembles the MuJoCo scene: the MJCF template in assets/ plus what the parameters and the faces decide.
+"""Assembles the MuJoCo scene: the MJCF template (assets/scene.xml, shipped as the package ``mjfrontal.assets``)
+plus what the parameters and the faces decide.
 
 The face billboard: MuJoCo's renderer holds at most 1000 textures (mjMAXTEXTURE), fewer than the 30 series x
 91 poses of HPID, so each series is one atlas texture (7 x 13 cells of 64 x 64, the grid's layout) with one
@@ -13,7 +14,9 @@ series' geoms and hides the others (a geom with alpha 0 is left out of the scene
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 
 import mujoco
@@ -22,7 +25,7 @@ import numpy as np
 from .orbit import PANS, TILTS, pose_to_position
 from .params import SimParams
 
-TEMPLATE = Path(__file__).resolve().parents[2] / "assets" / "scene.xml"
+TEMPLATE = resources.files("mjfrontal.assets") / "scene.xml"  # a Traversable: a file in a wheel or a checkout
 FACE_PX = 64
 TEMPLATE_MASS = 1.2  # the template's inertia is for this mass; other masses scale it
 
@@ -113,17 +116,20 @@ def _add_live_heads(spec: mujoco.MjSpec, heads) -> None:
     light.active, light.ambient, light.diffuse, light.specular = 1, [0.30] * 3, [0.55] * 3, [0.05] * 3
 
 
-def build_scene(faces: np.ndarray, params: SimParams | None = None, template: Path = TEMPLATE,
-                heads=None) -> Scene:
+def build_scene(faces: np.ndarray, params: SimParams | None = None,
+                template: str | os.PathLike | resources.abc.Traversable = TEMPLATE, heads=None) -> Scene:
     """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters.
 
+    ``template``: the MJCF to start from (default the shipped one; it names no other file).
     ``heads``: one ``HeadParams`` per series to fly around live 3D heads instead of the face billboard.
     """
     params = params or SimParams()
     faces = check_faces(faces)
     if heads is not None and len(heads) != faces.shape[0]:
         raise ValueError(f"heads must hold one HeadParams per series ({faces.shape[0]}), got {len(heads)}")
-    spec = mujoco.MjSpec.from_file(str(template))
+    if isinstance(template, (str, os.PathLike)):
+        template = Path(template)
+    spec = mujoco.MjSpec.from_string(template.read_text())
     spec.option.timestep = params.timestep
     spec.visual.global_.offwidth = params.obs_size
     spec.visual.global_.offheight = params.obs_size
