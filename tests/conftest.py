@@ -1,9 +1,14 @@
 """Shared fixtures. Data from ../shared (the real HPID, the authors' weights) is found beside the repo.
 
-Without ../shared a test that needs it is skipped on a user's machine, and fails under CI=true.
+Without ../shared a test that needs it is skipped on a user's machine, and fails under CI=true. Every test
+that needs some faces but not the real ones runs on the built-in procedural heads: ``synthetic_faces`` (live
+3D heads in the mujoco backend), ``billboard_faces`` (the same crops on the billboard, as the HPID is shown)
+or ``synthetic_hpid`` (their HPID-layout folder, where a test needs a folder or a command line).
 """
 from __future__ import annotations
 
+import ctypes.util
+import dataclasses
 import os
 from pathlib import Path
 
@@ -11,15 +16,22 @@ import pytest
 
 REPO = Path(__file__).resolve().parents[1]
 SHARED = Path(os.environ.get("MJFRONTAL_SHARED", REPO.parent / "shared"))
+CI = os.environ.get("CI", "").lower() == "true"
+
+
+def _require(found: bool, reason: str) -> None:
+    """Go on if ``found``; else skip on a user's machine, fail under CI=true."""
+    if found:
+        return
+    if CI:
+        pytest.fail(reason + "; CI=true requires it")
+    pytest.skip(reason)
 
 
 def _need(path: Path, what: str) -> Path:
-    if path.exists():
-        return path
-    reason = f"{what} not found at {path} (set MJFRONTAL_SHARED to the folder holding hpid/ and reference/)"
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(reason + "; CI=true requires it")
-    pytest.skip(reason)
+    _require(path.exists(), f"{what} not found at {path} (set MJFRONTAL_SHARED to the folder holding hpid/ and "
+                            "reference/)")
+    return path
 
 
 @pytest.fixture(scope="session")
@@ -39,6 +51,7 @@ def cache_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def faces(hpid_path, cache_dir):
+    """The real HPID: only for tests that assert its numbers (Table II, the shipped HPID agents) or its files."""
     from mjfrontal.data import load_hpid
 
     return load_hpid(hpid_path, cache_dir=cache_dir, progress=False)
@@ -50,6 +63,29 @@ def synthetic_faces(cache_dir):
     from mjfrontal.data import load_faces
 
     return load_faces(dataset="synthetic", cache_dir=cache_dir, progress=False)
+
+
+@pytest.fixture(scope="session")
+def billboard_faces(synthetic_faces):
+    """The procedural heads' exported crops without their 3D heads: the mujoco backend shows them on the
+    billboard, as it shows the HPID, so a flown observation must equal the crop of its grid pose."""
+    return dataclasses.replace(synthetic_faces, heads=None)
+
+
+@pytest.fixture(scope="session")
+def synthetic_hpid(synthetic_faces, cache_dir) -> Path:
+    """The HPID-layout folder (Person01..Person15, .jpg + .txt) that ``synthetic_faces`` was read from; read by
+    ``load_hpid`` or ``--hpid`` it gives ``billboard_faces``."""
+    folders = sorted(cache_dir.glob("synthetic-v*"))
+    assert len(folders) == 1 and (folders[0] / "Person15").is_dir(), folders
+    return folders[0]
+
+
+@pytest.fixture(scope="session")
+def need_osmesa() -> None:
+    """MuJoCo's OSMesa backend needs libOSMesa (apt install libosmesa6), which CI installs."""
+    _require(ctypes.util.find_library("OSMesa") is not None,
+             "libOSMesa not installed (apt install libosmesa6)")
 
 
 @pytest.fixture

@@ -1,4 +1,4 @@
-"""The continuous-control env: rates on the sphere, continuous poses."""
+"""The continuous-control env: rates on the sphere, continuous poses (on the procedural heads' crops)."""
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
@@ -11,8 +11,8 @@ BACKENDS = ["lookup", "mujoco"]
 
 
 @pytest.fixture(params=BACKENDS)
-def env(request, faces):
-    env = FrontalShotContinuousEnv(faces=faces, backend=request.param, render_mode="rgb_array")
+def env(request, billboard_faces):
+    env = FrontalShotContinuousEnv(faces=billboard_faces, backend=request.param, render_mode="rgb_array")
     yield env
     env.close()
 
@@ -53,9 +53,9 @@ def test_bad_actions_and_options(env):
         env.reset(options={"pan": 120.0})
 
 
-def test_same_seed_same_episode(faces):
+def test_same_seed_same_episode(billboard_faces):
     def run(seed):
-        env = FrontalShotContinuousEnv(faces=faces, backend="lookup")
+        env = FrontalShotContinuousEnv(faces=billboard_faces, backend="lookup")
         env.action_space.seed(seed)
         obs, info = env.reset(seed=seed)
         out = [obs.tobytes()]

@@ -62,8 +62,8 @@ def test_bad_motion_is_rejected(bad):
         HeadMotion(**bad)
 
 
-def test_lookup_shows_the_pose_relative_to_the_head(faces):
-    env = FrontalShotEnv(faces=faces, backend="lookup", head_motion="random_walk", head_speed=6.0)
+def test_lookup_shows_the_pose_relative_to_the_head(synthetic_faces):
+    env = FrontalShotEnv(faces=synthetic_faces, backend="lookup", head_motion="random_walk", head_speed=6.0)
     obs, info = env.reset(seed=5, options={"series": 3, "tilt": 0, "pan": 0})
     assert (info["head_tilt"], info["head_pan"], info["tilt"], info["pan"]) == (0.0, 0.0, 0.0, 0.0)
     off_grid = 0
@@ -73,14 +73,15 @@ def test_lookup_shows_the_pose_relative_to_the_head(faces):
             relative_pose(info["drone_tilt"], info["drone_pan"], info["head_tilt"], info["head_pan"]))
         assert info["drone_tilt"] in TILTS and info["drone_pan"] in PANS
         ti, pi = nearest_grid_index(info["tilt"], info["pan"])
-        assert np.array_equal(obs, faces.grid[3, ti, pi])
+        assert np.array_equal(obs, synthetic_faces.grid[3, ti, pi])
         off_grid += info["pan"] not in PANS
     assert off_grid > 0
 
 
-def test_moving_episodes_are_deterministic(faces):
+def test_moving_episodes_are_deterministic(synthetic_faces):
     def episode():
-        env = FrontalShotContinuousEnv(faces=faces, backend="lookup", head_motion="random_walk", head_speed=3.0)
+        env = FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup", head_motion="random_walk",
+                                       head_speed=3.0)
         obs, info = env.reset(seed=11)
         out = [(obs.tobytes(), info["head_pan"])]
         for k in range(15):
@@ -92,8 +93,8 @@ def test_moving_episodes_are_deterministic(faces):
 
 
 @pytest.mark.parametrize("env_class", [FrontalShotEnv, FrontalShotContinuousEnv])
-def test_mujoco_billboard_follows_the_turned_head(faces, env_class):
-    env = env_class(faces=faces, backend="mujoco", head_motion="turn", head_speed=7.0)
+def test_mujoco_billboard_follows_the_turned_head(billboard_faces, env_class):
+    env = env_class(faces=billboard_faces, backend="mujoco", head_motion="turn", head_speed=7.0)
     try:
         obs, info = env.reset(seed=2, options={"series": 1, "tilt": 15, "pan": -30})
         renderer = env.backend.renderer
@@ -103,7 +104,7 @@ def test_mujoco_billboard_follows_the_turned_head(faces, env_class):
             assert info["head_pan"] != 0.0
             assert renderer.cell == nearest_grid_index(info["tilt"], info["pan"])
             ti, pi = renderer.cell
-            assert np.abs(obs.astype(int) - faces.grid[1, ti, pi]).mean() < 1.0
+            assert np.abs(obs.astype(int) - billboard_faces.grid[1, ti, pi]).mean() < 1.0
     finally:
         env.close()
 
@@ -124,8 +125,9 @@ def test_live_head_turned_looks_like_the_drone_moved(synthetic_faces):
         env.close()
 
 
-def test_oracle_tracks_a_turning_head_better_than_stay(faces):
-    kwargs = dict(faces=faces, backend="lookup", episodes=40, progress=False, head_motion="turn", head_speed=5.0)
+def test_oracle_tracks_a_turning_head_better_than_stay(synthetic_faces):
+    kwargs = dict(faces=synthetic_faces, backend="lookup", episodes=40, progress=False, head_motion="turn",
+                  head_speed=5.0)
     oracle, = evaluate(OracleAgent(), splits=("train",), **kwargs)
     stay, = evaluate(StayAgent(), splits=("train",), **kwargs)
     # the grid leaves up to 7.5 degrees, and the head turns 5 more after the oracle's choice

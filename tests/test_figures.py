@@ -19,12 +19,12 @@ def test_learning_curves_png(tmp_path):
     assert img is not None and img.shape[1] > img.shape[0] > 300 and img.std() > 10
 
 
-def test_control_sequences_png(faces, tmp_path):
-    env = FrontalShotEnv(faces=faces, backend="lookup")
+def test_control_sequences_png(synthetic_faces, tmp_path):
+    env = FrontalShotEnv(faces=synthetic_faces, backend="lookup")
     starts = [{"series": 22, "tilt": 30, "pan": -45}, {"series": 25, "tilt": -60, "pan": 90}]
     img = cv2.imread(str(control_sequences(OracleAgent(), env, starts, tmp_path / "seq.png", steps=10, cell=64)))
     assert img.shape == (2 * (64 + 30), 11 * 64, 3)
     # the oracle ends frontal: the last tile of each row is the frontal crop of its series
     for row, s in enumerate((22, 25)):
         tile = img[row * 94:row * 94 + 64, 10 * 64:11 * 64, ::-1].astype(int)
-        assert abs(tile[:, :63] - faces.crop(s, 0, 0)[:, :63]).mean() < 1
+        assert abs(tile[:, :63] - synthetic_faces.crop(s, 0, 0)[:, :63]).mean() < 1

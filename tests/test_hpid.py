@@ -1,4 +1,5 @@
-"""The HPID loader on the real database and on small broken copies built from real files."""
+"""The HPID loader on the real database, and on small (broken) copies of an HPID-layout folder: one person of the
+procedural heads' export, so that a fresh machine checks the loader too."""
 import shutil
 from pathlib import Path
 
@@ -32,8 +33,8 @@ def test_crop_is_the_authors_crop(faces, hpid_path):
     np.testing.assert_array_equal(faces.grid[22, 1, 9], expected)
 
 
-def test_cache_is_reused_and_keyed_by_content(hpid_path, tmp_path):
-    small = _copy_person(hpid_path, tmp_path / "hpid", 1)
+def test_cache_is_reused_and_keyed_by_content(synthetic_hpid, tmp_path):
+    small = _copy_person(synthetic_hpid, tmp_path / "hpid", 1)
     cache = tmp_path / "cache"
     first = load_hpid(small, cache_dir=cache, progress=False)
     entries = sorted(p.name for p in cache.iterdir())
@@ -127,8 +128,8 @@ def _break_gap(root):
 @pytest.mark.parametrize("breaker", [_break_missing_pose, _break_extra_pose, _break_missing_txt, _break_malformed_txt,
                                      _break_non_integer_box, _break_bad_jpeg, _break_box_outside, _break_bad_name,
                                      _break_gap])
-def test_broken_copy_gives_one_clear_error(hpid_path, tmp_path, breaker):
-    root = _copy_person(hpid_path, tmp_path / "hpid", 1)
+def test_broken_copy_gives_one_clear_error(synthetic_hpid, tmp_path, breaker):
+    root = _copy_person(synthetic_hpid, tmp_path / "hpid", 1)
     expected = breaker(root)
     cache = tmp_path / "cache"
     with pytest.raises(HPIDError) as err:
@@ -147,8 +148,8 @@ def test_missing_folder_and_no_path(tmp_path, monkeypatch):
         load_hpid(None)
 
 
-def test_env_var_gives_the_path(hpid_path, tmp_path, monkeypatch):
-    small = _copy_person(hpid_path, tmp_path / "hpid", 1)
+def test_env_var_gives_the_path(synthetic_hpid, tmp_path, monkeypatch):
+    small = _copy_person(synthetic_hpid, tmp_path / "hpid", 1)
     monkeypatch.setenv("MJFRONTAL_HPID", str(small))
     faces = load_hpid(cache_dir=tmp_path / "cache", progress=False)
     assert faces.n_series == 2 and faces.source == str(small)

@@ -47,12 +47,15 @@ def test_imported_weights_match_keras_semantics(reference_model, faces):
             np.testing.assert_allclose(agent.q_values(obs), expected, rtol=1e-4, atol=1e-4)
 
 
-def test_bad_weight_files(tmp_path, reference_model):
+def test_bad_weight_files(tmp_path):
     with pytest.raises(KerasWeightsError, match="not found"):
         load_keras_weights(tmp_path / "missing.model")
     (tmp_path / "junk.model").write_bytes(b"junk")
     with pytest.raises(KerasWeightsError, match="junk.model: not an HDF5 file"):
         load_keras_weights(tmp_path / "junk.model")
+
+
+def test_a_cut_copy_of_the_authors_weights_names_the_missing_weight(tmp_path, reference_model):
     with h5py.File(reference_model, "r") as src, h5py.File(tmp_path / "cut.model", "w") as dst:
         for layer in ("conv_layer_1", "conv_layer_2"):
             src.copy(layer, dst)

@@ -128,9 +128,7 @@ def test_bad_series_is_named(backend):
         backend.reset(2, 0, 0)
 
 
-@pytest.mark.skipif(not any(Path(p, "libOSMesa.so.8").exists() or Path(p, "libOSMesa.so").exists()
-                            for p in ("/usr/lib/x86_64-linux-gnu", "/usr/lib", "/usr/local/lib")),
-                    reason="libOSMesa not installed")
+@pytest.mark.usefixtures("need_osmesa")
 def test_osmesa_backend_renders_the_same():
     code = ("import numpy as np; from mjfrontal.sim import MujocoBackend;"
             "f = np.random.default_rng(3).integers(0, 256, (1, 7, 13, 64, 64, 3), dtype=np.uint8);"

@@ -44,8 +44,8 @@ def test_authors_agent_reproduces_table_ii_flown(faces, reference_model):
             _check_close(result, PAPER[(key, result.split)])
 
 
-def test_oracle_is_the_limit(faces):
-    for result in evaluate(OracleAgent(), faces=faces, backend="lookup", progress=False):
+def test_oracle_is_the_limit(synthetic_faces):
+    for result in evaluate(OracleAgent(), faces=synthetic_faces, backend="lookup", progress=False):
         assert result.mean_abs_tilt == 0.0 and result.mean_abs_pan == 0.0
 
 

@@ -10,8 +10,8 @@ from mjfrontal.agents import OracleAgent, StayAgent
 from mjfrontal.evaluation.tracking import plot_tracking, track, write_tracking_csv
 
 
-def test_oracle_holds_a_turning_head_stay_does_not(faces, tmp_path):
-    kwargs = dict(episodes=20, steps=30, faces=faces, backend="lookup")
+def test_oracle_holds_a_turning_head_stay_does_not(synthetic_faces, tmp_path):
+    kwargs = dict(episodes=20, steps=30, faces=synthetic_faces, backend="lookup")
     oracle = track(OracleAgent(), "turn", 5.0, **kwargs)
     stay = track(StayAgent(), "turn", 5.0, **kwargs)
     assert oracle.tilt.shape == oracle.pan.shape == (31,)
@@ -29,9 +29,9 @@ def test_oracle_holds_a_turning_head_stay_does_not(faces, tmp_path):
         stay.pan[-1], abs=1e-4)
 
 
-def test_track_command(hpid_path, cache_dir, tmp_path):
+def test_track_command(synthetic_faces, cache_dir, tmp_path):
     out = tmp_path / "track.png"
-    res = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "track", "--agent", "oracle", "--hpid", str(hpid_path),
+    res = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "track", "--agent", "oracle", "--dataset", "synthetic",
                           "--cache-dir", str(cache_dir), "--backend", "lookup", "--episodes", "5", "--steps", "12",
                           "--head-speed", "2", "6", "--out", str(out)], capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]
@@ -39,7 +39,7 @@ def test_track_command(hpid_path, cache_dir, tmp_path):
     assert len(rows) == 2 and out.is_file() and out.with_suffix(".csv").is_file()
 
 
-def test_a_moving_head_run_repeats(faces):
-    runs = [track(OracleAgent(), "random_walk", 4.0, episodes=6, steps=10, faces=faces, backend="lookup")
+def test_a_moving_head_run_repeats(synthetic_faces):
+    runs = [track(OracleAgent(), "random_walk", 4.0, episodes=6, steps=10, faces=synthetic_faces, backend="lookup")
             for _ in range(2)]
     assert np.array_equal(runs[0].pan, runs[1].pan) and np.array_equal(runs[0].tilt, runs[1].tilt)

@@ -8,8 +8,8 @@ from mjfrontal.envs import FrontalShotEnv
 from mjfrontal.evaluation.video import DRONE_W, HEIGHT, THIRD_W, record_rollout
 
 
-def test_rollout_mp4(faces, tmp_path):
-    env = FrontalShotEnv(faces=faces, backend="mujoco", max_episode_steps=3)
+def test_rollout_mp4(billboard_faces, tmp_path):
+    env = FrontalShotEnv(faces=billboard_faces, backend="mujoco", max_episode_steps=3)
     out = record_rollout(OracleAgent(), env, tmp_path / "roll.mp4", [{"series": 21, "tilt": 15, "pan": -30}],
                          hold=2, progress=False)
     last_obs = env.backend.observation()
