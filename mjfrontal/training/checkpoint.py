@@ -3,7 +3,8 @@
 A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
   model.safetensors       q_net.* and q_net_target.* state dicts
   optimizer.safetensors   the optimizer's per-parameter state (RMSprop: square_avg, step)
-  replay.npz              the replay buffer arrays, pos and full; numpy's global RNG keys; torch's RNG state
+  replay.npz              the replay buffer arrays, pos and full; the target-value cache and its validity
+                          (DoubleDQN's target_cache); numpy's global RNG keys; torch's RNG state
   state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
 It is written into a temporary folder and renamed into place, so a folder with its final name is complete.
 """
@@ -22,6 +23,9 @@ from safetensors.torch import load_file, save_file
 VERSION = 1
 FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
 BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
+# DoubleDQN's Q_target(s') of each replay entry and whether it is still valid. Saved, not recomputed: each value
+# was computed in the batch of entries missing at its update, and a conv's result depends on its batch's size.
+CACHE_ARRAYS = {"target_q": "_tq", "target_q_valid": "_tq_valid"}
 PREFIX = "step_"
 
 
@@ -59,6 +63,10 @@ def _optimizer_tensors(optimizer: torch.optim.Optimizer) -> dict[str, torch.Tens
             if torch.is_tensor(value)}
 
 
+def _as_numpy(value) -> np.ndarray:
+    return value.numpy() if torch.is_tensor(value) else np.asarray(value)
+
+
 def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=1))
 
@@ -82,6 +90,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
     arrays = {name: getattr(buffer, name) for name in BUFFER_ARRAYS}
     arrays |= {"pos": np.asarray(buffer.pos), "full": np.asarray(buffer.full),
                "np_global_keys": np_state[1], "torch_rng": torch.get_rng_state().numpy()}
+    arrays |= {name: _as_numpy(getattr(model, attr)) for name, attr in CACHE_ARRAYS.items() if hasattr(model, attr)}
     np.savez(tmp / "replay.npz", **arrays)
 
     env = _base_env(model)
@@ -135,6 +144,19 @@ def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
         raise CheckpointError(f"{path}: corrupted safetensors file ({exc})") from exc
 
 
+def _restore_cache(model, arrays: dict, path: Path) -> None:
+    for name, attr in CACHE_ARRAYS.items():
+        if not hasattr(model, attr):
+            continue
+        mine = _as_numpy(getattr(model, attr))
+        if name not in arrays:  # a checkpoint from before the cache was saved: it starts empty (not exact)
+            continue
+        if arrays[name].shape != mine.shape or arrays[name].dtype != mine.dtype:
+            raise CheckpointError(f"{path}: {name} is {arrays[name].shape} {arrays[name].dtype}, the model's "
+                                  f"cache is {mine.shape} {mine.dtype}")
+        mine[...] = arrays[name]
+
+
 def load_checkpoint(model, path: str | os.PathLike) -> dict:
     """Restore ``model`` (built from the same config) from the checkpoint folder ``path``; returns its state.
 
@@ -182,7 +204,8 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     model.exploration_rate = state["exploration_rate"]
     model._current_progress_remaining = state["progress_remaining"]
     if hasattr(model, "invalidate_caches"):
-        model.invalidate_caches()
+        model.invalidate_caches()  # the folded weights are recomputed from the loaded ones, to the bit
+    _restore_cache(model, arrays, path / "replay.npz")
     if state.get("train_stats") is not None:
         model._stats[:] = torch.tensor(state["train_stats"])
 
