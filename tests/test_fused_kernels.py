@@ -194,10 +194,10 @@ def test_conv_weights_fold_batch_norm_as_torch_does(dtype):
         fused.conv_weights(extractor.blocks[1][0], dtype, s2d=True)
 
 
-def test_training_without_autograd_is_autograd_bit_for_bit(faces):
+def test_training_without_autograd_is_autograd_bit_for_bit(synthetic_faces):
     """DoubleDQN's fused update (conv and dense stacks outside autograd, weight gradients on the td
     thread) against autograd through the fused extractor: the same loss, gradients and running statistics."""
-    model, env = _smoke_model(faces, td_thread=True)
+    model, env = _smoke_model(synthetic_faces, td_thread=True)
     try:
         model.learn(model.learning_starts + 5)
     finally:
@@ -233,10 +233,10 @@ def _smoke_model(faces, **overrides):
     return make_model(config, env), env
 
 
-def test_td_thread_gives_the_sequential_update_bit_for_bit(faces):
+def test_td_thread_gives_the_sequential_update_bit_for_bit(synthetic_faces):
     runs = []
     for td_thread in (False, True):
-        model, env = _smoke_model(faces, td_thread=td_thread)
+        model, env = _smoke_model(synthetic_faces, td_thread=td_thread)
         try:
             model.learn(250)
         finally:
@@ -250,8 +250,8 @@ def test_td_thread_gives_the_sequential_update_bit_for_bit(faces):
     assert np.array_equal(sequential.replay_buffer.actions, threaded.replay_buffer.actions)
 
 
-def test_fused_training_learns_and_keeps_the_target_consistent(faces):
-    model, env = _smoke_model(faces)
+def test_fused_training_learns_and_keeps_the_target_consistent(synthetic_faces):
+    model, env = _smoke_model(synthetic_faces)
     try:
         model.learn(400)
     finally:
@@ -276,9 +276,9 @@ def test_build_error_names_the_compiler(tmp_path, monkeypatch):
     assert not list((tmp_path / "kernels").glob("*.so")), "nothing half-written"
 
 
-def test_sb3_save_and_load_with_the_td_thread(faces, tmp_path):
+def test_sb3_save_and_load_with_the_td_thread(synthetic_faces, tmp_path):
     """SB3's own zip format (not ours: runs use safetensors checkpoints) still works with the thread pool."""
-    model, env = _smoke_model(faces, td_thread=True)
+    model, env = _smoke_model(synthetic_faces, td_thread=True)
     try:
         model.learn(150)
         model.save(tmp_path / "sb3.zip")

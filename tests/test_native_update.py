@@ -28,13 +28,13 @@ def _trained(faces, steps: int, **overrides):
 
 
 @pytest.mark.parametrize("td_thread", [False, True], ids=["sequential", "worker-thread"])
-def test_native_update_is_the_python_fused_update_bit_for_bit(faces, td_thread):
+def test_native_update_is_the_python_fused_update_bit_for_bit(synthetic_faces, td_thread):
     # The worker thread outlives a run: one trained with two torch threads first must not leave it at two
     # (a second thread changes oneDNN's sums), as the Python path's per-model thread pool never is.
     with torch_threads(2):
-        _trained(faces, 120, td_thread=True, native=True)
+        _trained(synthetic_faces, 120, td_thread=True, native=True)
     # 300 smoke steps: 200 updates, two target updates (the cache refilled), greedy actions from the C++ side
-    python, cpp = (_trained(faces, 300, td_thread=td_thread, native=flag) for flag in (False, True))
+    python, cpp = (_trained(synthetic_faces, 300, td_thread=td_thread, native=flag) for flag in (False, True))
     assert not python.native and cpp.native
     for (name, a), b in zip(python.policy.state_dict().items(), cpp.policy.state_dict().values()):
         assert torch.equal(a, b), name
@@ -48,8 +48,8 @@ def test_native_update_is_the_python_fused_update_bit_for_bit(faces, td_thread):
     assert python.pop_train_stats() == cpp.pop_train_stats()
 
 
-def test_greedy_actions_are_the_python_path_s(faces):
-    model = _trained(faces, 150, native=True)
+def test_greedy_actions_are_the_python_path_s(synthetic_faces):
+    model = _trained(synthetic_faces, 150, native=True)
     obs = model.replay_buffer.observations[:9, 0]
     q_python = model._q_eval(model.q_net, torch.from_numpy(obs))
     assert torch.equal(native.q_values(torch.from_numpy(obs), model.q_net), q_python)
@@ -59,9 +59,9 @@ def test_greedy_actions_are_the_python_path_s(faces):
     assert one.shape == () and one == actions[0]
 
 
-def test_native_refuses_what_it_does_not_run(faces):
+def test_native_refuses_what_it_does_not_run(synthetic_faces):
     config = get_preset("smoke", fused=False, native=True, torch_threads=1).resolved()
-    env = make_env(config, faces)
+    env = make_env(config, synthetic_faces)
     try:
         with pytest.raises(ValueError, match="native needs fused and target_cache"):
             make_model(config, env)

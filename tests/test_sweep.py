@@ -17,10 +17,9 @@ OVERRIDES = {"total_steps": 200, "eval_every": 100, "eval_episodes": 4}
 
 
 @pytest.fixture(scope="module")
-def sweep(hpid_path, cache_dir, tmp_path_factory):
-    out = tmp_path_factory.mktemp("sweep")
-    return out, run_sweep(["smoke"], [0, 3], out, hpid=str(hpid_path), cache_dir=str(cache_dir),
-                          overrides=OVERRIDES)
+def sweep(synthetic_faces, cache_dir, tmp_path_factory):
+    out = tmp_path_factory.mktemp("sweep")  # the trials read the procedural heads synthetic_faces put in cache_dir
+    return out, run_sweep(["smoke"], [0, 3], out, dataset="synthetic", cache_dir=str(cache_dir), overrides=OVERRIDES)
 
 
 def test_sweep_table_holds_every_trial(sweep):
@@ -34,9 +33,9 @@ def test_sweep_table_holds_every_trial(sweep):
     assert result["summary"].strip() == summary.strip()
 
 
-def test_a_trial_is_the_same_run_as_train_dqn(sweep, faces, tmp_path):
+def test_a_trial_is_the_same_run_as_train_dqn(sweep, synthetic_faces, tmp_path):
     out, result = sweep
-    direct = train_dqn(get_preset("smoke", seed=3, **OVERRIDES), faces, tmp_path / "direct", progress=False)
+    direct = train_dqn(get_preset("smoke", seed=3, **OVERRIDES), synthetic_faces, tmp_path / "direct", progress=False)
     trial = [{k: v for k, v in r.items() if k not in ("preset", "seed")} for r in result["rows"] if r["seed"] == 3]
     assert trial == direct["table3"]
     # safetensors orders its metadata as it likes: compare what the files hold
@@ -46,11 +45,11 @@ def test_a_trial_is_the_same_run_as_train_dqn(sweep, faces, tmp_path):
     assert ta.keys() == tb.keys() and all(torch.equal(ta[k], tb[k]) for k in ta)
 
 
-def test_finished_trials_are_read_back_not_retrained(sweep, hpid_path, cache_dir):
+def test_finished_trials_are_read_back_not_retrained(sweep, cache_dir):
     out, result = sweep
     weights = sorted(out.glob("smoke-seed*/weights/*.safetensors"))
     stamps = [p.stat().st_mtime_ns for p in weights]
-    again = run_sweep(["smoke"], [0, 3], out, hpid=str(hpid_path), cache_dir=str(cache_dir), overrides=OVERRIDES)
+    again = run_sweep(["smoke"], [0, 3], out, dataset="synthetic", cache_dir=str(cache_dir), overrides=OVERRIDES)
     assert again["rows"] == result["rows"] == collect(out, ["smoke"], [0, 3])["rows"]
     assert [p.stat().st_mtime_ns for p in weights] == stamps
 

@@ -19,9 +19,9 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture
-def model(faces):
+def model(synthetic_faces):
     config = get_preset("smoke", bf16=False, torch_threads=1).resolved()
-    env = make_env(config, faces)
+    env = make_env(config, synthetic_faces)
     yield make_model(config, env)
     env.close()
 
@@ -90,9 +90,9 @@ def test_target_cache_matches_target_network(model):
     torch.testing.assert_close(model._cached_target_q(inds), updated)
 
 
-def test_paper_preset_reaches_sb3_and_torch(faces):
+def test_paper_preset_reaches_sb3_and_torch(synthetic_faces):
     config = PAPER.replace(torch_threads=1).resolved()
-    env = make_env(config, faces)
+    env = make_env(config, synthetic_faces)
     try:
         model = make_model(config, env)
     finally:
@@ -163,7 +163,7 @@ def test_config_validation_and_round_trip():
     assert PAPER.exploration_fraction == pytest.approx(900_000 / 800_000)
 
 
-def test_a_non_frontal_shot_trains_and_scores_against_its_target(faces, tmp_path):
+def test_a_non_frontal_shot_trains_and_scores_against_its_target(synthetic_faces, tmp_path):
     import json
 
     from mjfrontal.training import train_dqn
@@ -172,11 +172,11 @@ def test_a_non_frontal_shot_trains_and_scores_against_its_target(faces, tmp_path
     config = get_preset("smoke", shot=(15, -30), total_steps=200, eval_every=200, eval_episodes=4)
     assert config.shot == (15.0, -30.0)
     assert DQNConfig.from_dict(json.loads(json.dumps(config.to_dict()))) == config  # a JSON list reads back
-    assert make_env(config, faces).venv.envs[0].unwrapped.target == (15.0, -30.0)
+    assert make_env(config, synthetic_faces).venv.envs[0].unwrapped.target == (15.0, -30.0)
     with pytest.raises(ValueError, match=r"shot=\(1.0,\)"):
         DQNConfig(shot=(1,))
-    frontal = train_dqn(get_preset("smoke", total_steps=200, eval_every=200, eval_episodes=4), faces,
+    frontal = train_dqn(get_preset("smoke", total_steps=200, eval_every=200, eval_episodes=4), synthetic_faces,
                         tmp_path / "frontal", progress=False)
-    aimed = train_dqn(config, faces, tmp_path / "aimed", progress=False)
+    aimed = train_dqn(config, synthetic_faces, tmp_path / "aimed", progress=False)
     # the untrained network at step 0 is the same; only the scoring target differs
     assert frontal["table3"][0]["train_pan"] != aimed["table3"][0]["train_pan"]

@@ -27,23 +27,23 @@ def test_parser_is_reusable():
     assert (args.preset, args.total_steps, args.resume, args.out) == ("paper", 10, True, "x")
 
 
-def test_resume_without_a_run(faces, tmp_path, capsys):
+def test_resume_without_a_run(synthetic_faces, tmp_path, capsys):
     with pytest.raises(FileNotFoundError, match=str(tmp_path / "config.json")):
-        train_dqn(get_preset("smoke"), faces, tmp_path, resume=True, progress=False)
+        train_dqn(get_preset("smoke"), synthetic_faces, tmp_path, resume=True, progress=False)
     assert main(["--resume", "--out", str(tmp_path / "none"), "--no-progress"]) == 2
     assert str(tmp_path / "none" / "config.json") in capsys.readouterr().err
 
 
-def test_resume_without_checkpoint_and_reuse_of_a_run(faces, tmp_path):
+def test_resume_without_checkpoint_and_reuse_of_a_run(synthetic_faces, tmp_path):
     config = get_preset("smoke", total_steps=100, torch_threads=1, eval_episodes=2)
-    train_dqn(config, faces, tmp_path, progress=False)
+    train_dqn(config, synthetic_faces, tmp_path, progress=False)
     with pytest.raises(FileExistsError, match="already holds a run"):
-        train_dqn(config, faces, tmp_path, progress=False)
+        train_dqn(config, synthetic_faces, tmp_path, progress=False)
     with pytest.raises(ValueError, match="seed: 0 -> 5"):
-        train_dqn(config.replace(seed=5), faces, tmp_path, resume=True, progress=False)
+        train_dqn(config.replace(seed=5), synthetic_faces, tmp_path, resume=True, progress=False)
     shutil.rmtree(tmp_path / "checkpoints")
     with pytest.raises(FileNotFoundError, match=f"no checkpoint to resume from in {tmp_path / 'checkpoints'}"):
-        train_dqn(config, faces, tmp_path, resume=True, progress=False)
+        train_dqn(config, synthetic_faces, tmp_path, resume=True, progress=False)
 
 
 def test_corrupted_weights_are_named(tmp_path):
@@ -68,13 +68,13 @@ def test_corrupted_weights_are_named(tmp_path):
         load_qnet(tmp_path / "missing.safetensors")
 
 
-def test_corrupted_checkpoint_is_named(faces, tmp_path):
+def test_corrupted_checkpoint_is_named(synthetic_faces, tmp_path):
     config = get_preset("smoke", total_steps=100, torch_threads=1, eval_episodes=2)
-    summary = train_dqn(config, faces, tmp_path, progress=False)
+    summary = train_dqn(config, synthetic_faces, tmp_path, progress=False)
     ckpt = tmp_path / "checkpoints" / "step_0000100"
     assert summary["checkpoint"] == str(ckpt)
     (ckpt / "model.safetensors").write_bytes(b"\x00" * 64)
-    env = make_env(config.resolved(), faces)
+    env = make_env(config.resolved(), synthetic_faces)
     try:
         with pytest.raises(CheckpointError, match=str(ckpt / "model.safetensors")):
             load_checkpoint(make_model(config.resolved(), env), ckpt)
@@ -82,4 +82,4 @@ def test_corrupted_checkpoint_is_named(faces, tmp_path):
         env.close()
     (ckpt / "replay.npz").unlink()
     with pytest.raises(CheckpointError, match=f"{ckpt} is incomplete: missing replay.npz"):
-        train_dqn(config, faces, tmp_path, resume=True, progress=False)
+        train_dqn(config, synthetic_faces, tmp_path, resume=True, progress=False)

@@ -19,10 +19,10 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def runs(faces, tmp_path_factory):
+def runs(synthetic_faces, tmp_path_factory):
     config = PPO_PRESETS["smoke"]
     outs = [tmp_path_factory.mktemp(f"ppo{i}") for i in range(2)]
-    return config, [(out, train_ppo(config, faces, out, progress=False)) for out in outs]
+    return config, [(out, train_ppo(config, synthetic_faces, out, progress=False)) for out in outs]
 
 
 def test_run_folder(runs):
@@ -49,11 +49,11 @@ def test_same_seed_same_weights(runs):
     assert (a / "evals.csv").read_text() == (b / "evals.csv").read_text()
 
 
-def test_best_agent_runs_the_continuous_protocol(runs, faces):
+def test_best_agent_runs_the_continuous_protocol(runs, synthetic_faces):
     _, [(out, _), _] = runs
     agent = make_agent(str(out / "best.safetensors"))
     assert isinstance(agent, RateAgent) and agent.continuous
-    train, = evaluate(agent, splits=("train",), episodes=6, steps=5, faces=faces, backend="lookup",
+    train, = evaluate(agent, splits=("train",), episodes=6, steps=5, faces=synthetic_faces, backend="lookup",
                       continuous=True, reward="paper", progress=False)
     with open(out / "evals.csv", newline="") as f:
         row = next(r for r in csv.DictReader(f) if int(r["step"]) == _step(out))
@@ -67,14 +67,14 @@ def _step(out):
     return int(read_metadata(out / "best.safetensors")["step"])
 
 
-def test_standalone_actor_is_the_policy_mean(faces):
+def test_standalone_actor_is_the_policy_mean(synthetic_faces):
     config = PPO_PRESETS["smoke"].replace(bf16=False)
-    env = make_vec_env(config, faces)
+    env = make_vec_env(config, synthetic_faces)
     model = make_ppo(config, env)
     with torch.no_grad():  # a trained-looking actor: outputs well inside (-1, 1)
         model.policy.action_net.weight.mul_(0.1)
     agent = RateAgent(to_rate_net(model.policy))
-    single = FrontalShotContinuousEnv(faces=faces, backend="lookup")
+    single = FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup")
     for seed in range(5):
         obs, info = single.reset(seed=seed)
         expected, _ = model.predict(obs.transpose(2, 0, 1), deterministic=True)
@@ -89,10 +89,10 @@ def test_bad_config_names_the_field():
         PPOConfig(backend="gpu")
 
 
-def test_cli_evaluates_a_continuous_agent(runs, hpid_path, cache_dir, tmp_path):
+def test_cli_evaluates_a_continuous_agent(runs, cache_dir, tmp_path):
     _, [(out, _), _] = runs
     res = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "evaluate", "--agent", str(out / "best.safetensors"),
-                          "--hpid", str(hpid_path), "--cache-dir", str(cache_dir), "--backend", "lookup",
+                          "--dataset", "synthetic", "--cache-dir", str(cache_dir), "--backend", "lookup",
                           "--episodes", "4", "--steps", "3", "--json", str(tmp_path / "r.json")],
                          capture_output=True, text=True)
     assert res.returncode == 0, res.stderr[-3000:]

@@ -15,10 +15,10 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 
 
 @pytest.fixture(scope="module")
-def run(faces, tmp_path_factory):
+def run(synthetic_faces, tmp_path_factory):
     out = tmp_path_factory.mktemp("smoke")
     config = get_preset("smoke", torch_threads=1)
-    return out, config, train_dqn(config, faces, out, progress=False)
+    return out, config, train_dqn(config, synthetic_faces, out, progress=False)
 
 
 def _rows(path):
@@ -76,7 +76,7 @@ def test_checkpoints_and_weights(run):
     assert not list(out.rglob("*.pkl")) and not list(out.rglob("*.zip"))
 
 
-def test_best_weights_load_and_evaluate(run, faces):
+def test_best_weights_load_and_evaluate(run, synthetic_faces):
     out, _, summary = run
     best = out / "best.safetensors"
     assert best.stat().st_size < 1_000_000
@@ -88,7 +88,7 @@ def test_best_weights_load_and_evaluate(run, faces):
     assert summary["best"]["step"] == int(chosen["step"]) == int(meta["step"])
     assert best.read_bytes() == (out / "weights" / f"step_{int(chosen['step']):07d}.safetensors").read_bytes()
 
-    results = evaluate(load_qnet(best), episodes=10, faces=faces, backend="lookup", progress=False)
+    results = evaluate(load_qnet(best), episodes=10, faces=synthetic_faces, backend="lookup", progress=False)
     assert [r.split for r in results] == ["train", "test"]
     # the same weights, the same protocol: the training's own evaluation of that checkpoint
     assert results[0].mean_reward == pytest.approx(float(chosen["train_reward"]), abs=1e-4)
