@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from .network import TableINet
+from .weights import check_finite
 
 _CONVS = ("conv_layer_1", "conv_layer_2", "conv_layer_3")
 _BNS = ("batch_norm_layer_1", "batch_norm_layer_2", "batch_norm_layer_3")
@@ -62,4 +63,5 @@ def _weight(group: h5py.Group, path: Path, layer: str, weight: str, shape: tuple
     value = np.asarray(group[key], dtype=np.float32)
     if value.shape != shape:
         raise KerasWeightsError(f"{path}: weight '{key}' has shape {value.shape}, expected {shape}")
+    check_finite({key: value}, path, KerasWeightsError)
     return value

@@ -1,10 +1,14 @@
 """Our trained Table I networks on disk: a state dict in safetensors, what it is and its input convention in
-the metadata. No pickle."""
+the metadata. No pickle. Every tensor read from a file passes :func:`check_finite`: a NaN or inf weight
+makes a network whose Q-values are all NaN, whose argmax is action 0, so it would act as Stay unnoticed."""
 from __future__ import annotations
 
 import os
+from collections.abc import Mapping
 from pathlib import Path
 
+import numpy as np
+import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
@@ -13,6 +17,37 @@ from .network import TableINet
 
 class WeightsError(ValueError):
     """A weights file that is not the mjfrontal network it should be."""
+
+
+def check_finite(tensors: Mapping[str, torch.Tensor | np.ndarray], path: str | os.PathLike,
+                 error: type[ValueError] = WeightsError) -> None:
+    """Raise ``error`` naming ``path`` and the first tensor holding a NaN or an infinity. Integer and bool
+    tensors (batch norm's step counter) cannot; numpy arrays may be of ml_dtypes' bfloat16 and the like."""
+    for name, value in tensors.items():
+        if isinstance(value, torch.Tensor):
+            if not value.is_floating_point():
+                continue
+            finite, nan = torch.isfinite(value), torch.isnan(value)
+        else:
+            value = np.asarray(value)
+            if value.dtype.kind in "biu":
+                continue
+            finite, nan = np.isfinite(value), np.isnan(value)
+        if not bool(finite.all()):
+            n_nan, n_bad = int(nan.sum()), int((~finite).sum())
+            raise error(f"{path}: tensor {name!r} holds {n_nan} NaN and {n_bad - n_nan} infinite value(s) of "
+                        f"{int(np.prod(value.shape))}; refusing weights that are not all finite")
+
+
+def load_tensors(path: str | os.PathLike, error: type[ValueError] = WeightsError) -> dict[str, torch.Tensor]:
+    """Every tensor of the safetensors file at ``path``, checked finite; ``error`` for an unreadable file or
+    a non-finite tensor."""
+    try:
+        tensors = load_file(str(path))
+    except (SafetensorError, OSError) as exc:
+        raise error(f"{path}: corrupted safetensors file ({exc})") from exc
+    check_finite(tensors, path, error)
+    return tensors
 
 
 def save_table_i(net: TableINet, path: str | os.PathLike, fmt: str, input: str, **metadata) -> Path:
@@ -45,10 +80,7 @@ def load_table_i(path: str | os.PathLike, fmt: str, input: str, n_outputs: int, 
     if meta.get("format") != fmt or meta.get("input") != input:
         raise WeightsError(f"{path}: not a {what} (metadata format={meta.get('format')!r}, "
                            f"input={meta.get('input')!r}; expected {fmt!r}, {input!r})")
-    try:
-        state = load_file(str(path))
-    except (SafetensorError, OSError) as exc:
-        raise WeightsError(f"{path}: corrupted safetensors file ({exc})") from exc
+    state = load_tensors(path)
     net = TableINet(n_outputs)
     try:
         net.load_state_dict(state)

@@ -11,6 +11,8 @@ import numpy as np
 import torch
 
 from ..agents.policies import QNetworkAgent
+from ..agents.weights import check_finite
+from ..extras import require
 
 
 class _Deployed(torch.nn.Module):
@@ -65,6 +67,7 @@ def _channel_affine(preprocess) -> tuple[torch.Tensor | None, torch.Tensor | Non
 
 def export_onnx(agent: QNetworkAgent, path: str | os.PathLike) -> Path:
     """Write ``agent`` (network + preprocessing, eval mode) as an ONNX graph; written atomically."""
+    require("onnx", "deploy", "the ONNX export")  # torch's exporter writes through it
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.tmp")
@@ -79,12 +82,32 @@ def export_onnx(agent: QNetworkAgent, path: str | os.PathLike) -> Path:
     return path
 
 
+def check_initializers(path: str | os.PathLike) -> None:
+    """Refuse an ONNX file whose weights (initializers, and Constant nodes' tensors) hold a NaN or an
+    infinity, naming the tensor: onnxruntime would run it, and its all-NaN Q-values pick action 0 (Stay)."""
+    onnx = require("onnx", "deploy", "an ONNX agent")
+    from onnx import numpy_helper
+
+    try:
+        model = onnx.load(str(path))
+    except Exception as exc:  # protobuf's DecodeError and friends for a file that is not a model
+        raise ValueError(f"{path}: not a loadable ONNX model ({exc})") from None
+    tensors = {f"initializer {t.name}": t for t in model.graph.initializer}
+    tensors |= {f"Constant {node.name or node.output[0]}": a.t for node in model.graph.node
+                if node.op_type == "Constant" for a in node.attribute if a.name == "value"}
+    check_finite({name: numpy_helper.to_array(t) for name, t in tensors.items()}, path, ValueError)
+
+
 class OnnxAgent:
-    """Greedy on an exported Q-network, run by onnxruntime on one CPU thread (as on a drone's companion board)."""
+    """Greedy on an exported Q-network, run by onnxruntime on one CPU thread (as on a drone's companion board).
+    Needs the ``deploy`` extra (onnx and onnxruntime): without it, a :class:`~mjfrontal.extras.MissingExtraError`
+    names it."""
 
     def __init__(self, path: str | os.PathLike, name: str | None = None, threads: int = 1):
-        import onnxruntime as ort
-
+        ort = require("onnxruntime", "deploy", "an ONNX agent")
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"no ONNX model at {path}")
+        check_initializers(path)
         opts = ort.SessionOptions()
         opts.intra_op_num_threads = opts.inter_op_num_threads = threads
         opts.execution_mode = ort.ExecutionMode.ORT_SEQUENTIAL
