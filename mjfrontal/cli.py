@@ -3,11 +3,62 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import sys
 from pathlib import Path
 
 from . import __version__
+from .extras import MissingExtraError
+
+SEED_MAX = 2**32 - 1  # numpy's RandomState (the protocol's starts) and Gymnasium's seeding take [0, 2**32)
+
+
+# argparse types and actions: a bad number is refused where it is parsed, the message naming the flag
+def count(text: str) -> int:
+    """An integer >= 1 (episodes, steps, threads...)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
+    return value
+
+
+def seed(text: str) -> int:
+    """A seed: an integer in [0, 2**32 - 1]."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer seed in [0, {SEED_MAX}], got {text!r}") from None
+    if not 0 <= value <= SEED_MAX:
+        raise argparse.ArgumentTypeError(f"expected an integer seed in [0, {SEED_MAX}], got {text!r}")
+    return value
+
+
+def non_negative(text: str) -> float:
+    """A finite number >= 0 (a head speed)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}") from None
+    if not (math.isfinite(value) and value >= 0):
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return value
+
+
+class ShotAction(argparse.Action):
+    """``--target``/``--shot TILT PAN``: checked by :func:`~mjfrontal.envs.base.check_target` (finite, tilt
+    and pan within the pose grid's ranges), stored as a (tilt, pan) tuple."""
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .envs.base import check_target
+
+        try:
+            setattr(namespace, self.dest, check_target(values, what=""))
+        except (TypeError, ValueError) as exc:
+            raise argparse.ArgumentError(self, str(exc)) from None
 
 
 def _add_data_args(p: argparse.ArgumentParser) -> None:
@@ -26,12 +77,13 @@ def _add_data_args(p: argparse.ArgumentParser) -> None:
 
 
 def _add_task_args(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--target", type=float, nargs=2, default=(0.0, 0.0), metavar=("TILT", "PAN"),
+    p.add_argument("--target", type=float, nargs=2, action=ShotAction, default=(0.0, 0.0),
+                   metavar=("TILT", "PAN"),
                    help="the shot to take (degrees; default 0 0, frontal); the oracle and the pose-regressor "
                         "controller aim at it")
     p.add_argument("--head-motion", choices=("turn", "random_walk"), default=None,
                    help="a moving subject: the head turns during the episode")
-    p.add_argument("--head-speed", type=float, default=5.0, metavar="DEG",
+    p.add_argument("--head-speed", type=non_negative, default=5.0, metavar="DEG",
                    help="degrees per step of the head's motion (default 5)")
 
 
@@ -181,10 +233,10 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-baselines", dest="baselines", action="store_false",
                     help="leave out the Stay rows printed for reference")
     ev.add_argument("--split", nargs="+", choices=("train", "test", "all"), default=["train", "test"])
-    ev.add_argument("--train-persons", type=int, default=None, help="persons in the train split (default 10 of 15)")
-    ev.add_argument("--episodes", type=int, default=500)
-    ev.add_argument("--steps", type=int, default=20, help="actions per episode")
-    ev.add_argument("--seed", type=int, default=12345)
+    ev.add_argument("--train-persons", type=count, default=None, help="persons in the train split (default 10 of 15)")
+    ev.add_argument("--episodes", type=count, default=500)
+    ev.add_argument("--steps", type=count, default=20, help="actions per episode")
+    ev.add_argument("--seed", type=seed, default=12345)
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
     _add_data_args(ev)
     _add_task_args(ev)
@@ -211,11 +263,11 @@ def build_parser() -> argparse.ArgumentParser:
                                     "third-person view, pose, action and return written on each frame.")
     vi.add_argument("--agent", required=True, metavar="SPEC", help="as for evaluate")
     vi.add_argument("--out", default="rollout.mp4", metavar="FILE.mp4")
-    vi.add_argument("--episodes", type=int, default=3)
-    vi.add_argument("--steps", type=int, default=20, help="actions per episode")
+    vi.add_argument("--episodes", type=count, default=3)
+    vi.add_argument("--steps", type=count, default=20, help="actions per episode")
     vi.add_argument("--split", choices=("train", "test", "all"), default="test")
-    vi.add_argument("--seed", type=int, default=0)
-    vi.add_argument("--fps", type=int, default=8)
+    vi.add_argument("--seed", type=seed, default=0)
+    vi.add_argument("--fps", type=count, default=8)
     _add_data_args(vi)
     _add_task_args(vi)
     vi.set_defaults(func=_video)
@@ -227,12 +279,12 @@ def build_parser() -> argparse.ArgumentParser:
                                     "of the last 10 steps).")
     tk.add_argument("--agent", action="append", required=True, metavar="SPEC", help="as for evaluate; repeatable")
     tk.add_argument("--head-motion", choices=("turn", "random_walk"), default="turn")
-    tk.add_argument("--head-speed", type=float, nargs="+", default=[2.0, 5.0], metavar="DEG",
+    tk.add_argument("--head-speed", type=non_negative, nargs="+", default=[2.0, 5.0], metavar="DEG",
                     help="head speeds to run, degrees per step (default 2 5)")
     tk.add_argument("--split", choices=("train", "test", "all"), default="test")
-    tk.add_argument("--episodes", type=int, default=100)
-    tk.add_argument("--steps", type=int, default=40)
-    tk.add_argument("--seed", type=int, default=12345)
+    tk.add_argument("--episodes", type=count, default=100)
+    tk.add_argument("--steps", type=count, default=40)
+    tk.add_argument("--seed", type=seed, default=12345)
     tk.add_argument("--out", default="runs/tracking.png", metavar="FILE.png", help="the figure; the CSV goes "
                                                                                    "beside it")
     _add_data_args(tk)
@@ -244,14 +296,14 @@ def build_parser() -> argparse.ArgumentParser:
                                     "and a mean +- std summary (OUT/summary.md). Finished trials are read back, "
                                     "unfinished ones resume.")
     sw.add_argument("--preset", nargs="+", default=["default"], help="presets to run (default: default)")
-    sw.add_argument("--seeds", type=int, default=10, help="seeds 1..N (default 10)")
-    sw.add_argument("--seed-list", type=int, nargs="+", metavar="SEED", help="these seeds instead of 1..N")
-    sw.add_argument("--total-steps", type=int, metavar="N", help="stop each trial after N steps")
-    sw.add_argument("--eval-every", type=int, metavar="N")
-    sw.add_argument("--eval-episodes", type=int, metavar="N")
+    sw.add_argument("--seeds", type=count, default=10, help="seeds 1..N (default 10)")
+    sw.add_argument("--seed-list", type=seed, nargs="+", metavar="SEED", help="these seeds instead of 1..N")
+    sw.add_argument("--total-steps", type=count, metavar="N", help="stop each trial after N steps")
+    sw.add_argument("--eval-every", type=count, metavar="N")
+    sw.add_argument("--eval-episodes", type=count, metavar="N")
     sw.add_argument("--train-backend", choices=("lookup", "mujoco"), help="the trials' env backend")
     sw.add_argument("--address", help="a Ray cluster address (ray://HOST:10001, or auto); default: local Ray")
-    sw.add_argument("--max-concurrent", type=int, metavar="N", help="trials at once (default: as CPUs allow)")
+    sw.add_argument("--max-concurrent", type=count, metavar="N", help="trials at once (default: as CPUs allow)")
     sw.add_argument("--out", default="runs/sweep", metavar="DIR")
     sw.add_argument("--dataset", choices=("hpid", "synthetic"), default=None)
     sw.add_argument("--hpid", metavar="PATH", help="the HPID folder; default $MJFRONTAL_HPID")
@@ -265,19 +317,17 @@ def build_parser() -> argparse.ArgumentParser:
                                     "export leaves no folder at OUT.")
     sy.add_argument("out", metavar="OUT", help="the folder to create (must not exist, or be empty)")
     sy.add_argument("--persons", type=int, default=15, help="number of persons (1..99, default 15)")
-    sy.add_argument("--seed", type=int, default=0, help="which family of heads (default 0)")
-    sy.add_argument("--workers", type=int, default=None, help="render processes (default: one per CPU)")
+    sy.add_argument("--seed", type=seed, default=0, help="which family of heads (default 0)")
+    sy.add_argument("--workers", type=count, default=None, help="render processes (default: one per CPU)")
     sy.set_defaults(func=_synth_hpid)
     return parser
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if getattr(args, "episodes", 1) < 1 or getattr(args, "steps", 1) < 1:
-        build_parser().error("--episodes and --steps must be >= 1")
     try:
         return args.func(args)
-    except (ValueError, KeyError, FileNotFoundError, RuntimeError) as exc:
+    except (ValueError, KeyError, FileNotFoundError, FileExistsError, RuntimeError, MissingExtraError) as exc:
         print(f"mjfrontal {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

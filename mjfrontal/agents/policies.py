@@ -8,6 +8,7 @@ import numpy as np
 import torch
 
 from ..data import PANS, TILTS
+from ..envs.base import check_target
 from ..envs.frontal_shot import ACTIONS
 from ..envs.motion import relative_pose
 from ..envs.reward import frontal_error
@@ -40,7 +41,7 @@ class OracleAgent:
     name = "oracle"
 
     def __init__(self, target: tuple[float, float] = (0.0, 0.0)):
-        self.target = target
+        self.target = check_target(target)
 
     def act(self, obs: np.ndarray, info: dict) -> int:
         ti, pi = TILTS.index(int(info["drone_tilt"])), PANS.index(int(info["drone_pan"]))
@@ -80,7 +81,9 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     the pose-regressor controller): ``stay``, ``oracle``, ``keras:PATH`` (the authors' HDF5 weights) or the PATH of
     a ``.safetensors`` file we trained (a DQN from training/train_dqn.py, a pose regressor from
     training/train_pose_regressor.py or a continuous-control agent from training/train_continuous.py; its
-    metadata says which; the last one has ``continuous = True``), or an exported ``.onnx`` Q-network."""
+    metadata says which; the last one has ``continuous = True``), or an exported ``.onnx`` Q-network.
+    ``target`` is checked whatever the agent (see :func:`~mjfrontal.envs.base.check_target`)."""
+    target = check_target(target)
     if spec == "stay":
         return StayAgent()
     if spec == "oracle":

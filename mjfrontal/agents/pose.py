@@ -11,6 +11,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS, FaceSet
+from ..envs.base import check_target
 from .network import TableINet
 from .weights import load_table_i, save_table_i
 
@@ -99,7 +100,7 @@ class PoseControllerAgent:
     def __init__(self, net: TableINet, name: str = "pose regressor", deadband: float = 7.5,
                  target: tuple[float, float] = (0.0, 0.0)):
         self.net, self.name, self.deadband = net.eval(), name, deadband
-        self.target = (float(target[0]), float(target[1]))
+        self.target = check_target(target)
 
     def act(self, obs: np.ndarray, info: dict) -> int:
         tilt, pan = predict(self.net, obs[None])[0] - np.asarray(self.target)

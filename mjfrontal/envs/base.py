@@ -1,6 +1,8 @@
 """The base env: owns the face data, the observation backend, the episode's series and its reward."""
 from __future__ import annotations
 
+import math
+import numbers
 import os
 
 import cv2
@@ -9,11 +11,57 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
+from ..data.grid import PAN_RANGE, TILT_RANGE
 from .backends import BACKENDS, Backend, make_backend
 from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error
 
 SPLITS = ("train", "test", "all")
+
+
+def _scalar(value):
+    """A 0-d numpy array as its scalar (SB3's ``predict`` returns a discrete action as one)."""
+    return value[()] if isinstance(value, np.ndarray) and value.shape == () else value
+
+
+def check_integer(value, what: str, low: int | None = None, high: int | None = None) -> int:
+    """``value`` as an int: a Python or numpy integer (or a 0-d integer array), within [low, high] where given.
+    Not a bool (Python's bool subclasses int by accident of history: True is no index), not a float (2.7 is
+    no series, and 2.0 as an index hides a bug upstream): TypeError. Out of range: ValueError."""
+    value = _scalar(value)
+    expected = "an integer" + (f" in [{low}, {high}]" if high is not None else f" >= {low}" if low is not None else "")
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
+        raise TypeError(f"{what} must be {expected}, got {value!r} ({type(value).__name__})")
+    if (low is not None and value < low) or (high is not None and value > high):
+        raise ValueError(f"{what} must be {expected}, got {value!r}")
+    return int(value)
+
+
+def check_real(value, what: str, bounds: tuple[float, float] | None = None) -> float:
+    """``value`` as a finite float (a Python or numpy int or float, not a bool or a string), within
+    ``bounds`` (inclusive) when given."""
+    value = _scalar(value)
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        raise TypeError(f"{what} must be a real number, got {value!r} ({type(value).__name__})")
+    x = float(value)
+    if not math.isfinite(x):
+        raise ValueError(f"{what} must be finite, got {value!r}")
+    if bounds is not None and not bounds[0] <= x <= bounds[1]:
+        raise ValueError(f"{what} must be in [{bounds[0]:g}, {bounds[1]:g}], got {value!r}")
+    return x
+
+
+def check_target(target, what: str = "target") -> tuple[float, float]:
+    """A shot's (tilt, pan) in degrees, checked: two finite numbers on the pose grid's part of the sphere
+    (tilt in TILT_RANGE, pan in PAN_RANGE of :mod:`mjfrontal.data.grid`); no drone pose reaches one outside."""
+    try:
+        if isinstance(target, (str, bytes)):
+            raise TypeError
+        tilt, pan = target
+    except (TypeError, ValueError):
+        raise TypeError(f"{what or 'target'} must be (tilt, pan) in degrees, got {target!r}") from None
+    prefix = f"{what} " if what else ""
+    return check_real(tilt, f"{prefix}tilt", TILT_RANGE), check_real(pan, f"{prefix}pan", PAN_RANGE)
 
 
 class FrontalShotBase(gym.Env):
@@ -30,13 +78,24 @@ class FrontalShotBase(gym.Env):
         backend: "mujoco" (default: a quadrotor flown in MuJoCo, its gimbal camera rendered) or "lookup" (the
             paper's image replay: the face crop of the pose, no flight).
         reward: "reference" (the authors' code, default) or "paper" (Eq. 8 as written).
-        target: the desired (tilt, pan) of the shot; (0, 0) is frontal.
-        max_episode_steps: episodes are truncated after this many actions (50 in training, 20 in evaluation).
+        target: the desired (tilt, pan) of the shot, degrees; (0, 0) is frontal. Two finite numbers with tilt
+            in [-60, 60] and pan in [-90, 90] (the grid's ranges, ``TILT_RANGE``/``PAN_RANGE``), else ValueError:
+            no pose the drone can reach is outside.
+        max_episode_steps: episodes are truncated after this many actions (50 in training, 20 in evaluation);
+            an integer >= 1.
         head_motion: None (a still head, the paper's task), "turn" or "random_walk": the head turns during
             the episode (see :class:`~mjfrontal.envs.motion.HeadMotion`) by ``head_speed`` degrees per step
             within ``head_limits`` = (tilt, pan) degrees. tilt/pan in ``info`` (and the error and reward) are
             then the pose relative to the turned head; drone_tilt/drone_pan are the drone's orbit pose and
             head_tilt/head_pan the head's.
+
+    Inputs are checked, not coerced (the subclasses document their actions). Where Gymnasium's own spaces
+    decide, they are followed: ``Discrete`` takes Python and numpy integers (and 0-d integer arrays), never
+    floats, so the series (in ``series`` and in the ``series`` reset option) must be an integer: 2.7 or 2.0
+    raise TypeError instead of becoming series 2. Bools are refused as integers and as numbers everywhere,
+    though ``Discrete.contains(True)`` is True: only because Python's bool subclasses int (the space refuses
+    ``np.True_``, and never samples a bool). Reset-option poses (``tilt``, ``pan``) are real numbers (Python or
+    numpy ints and floats), finite; a wrong type is a TypeError, a wrong value a ValueError naming the option.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
@@ -52,12 +111,12 @@ class FrontalShotBase(gym.Env):
             raise ValueError(f"backend must be one of {BACKENDS}, got {backend!r}")
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if max_episode_steps < 1:
-            raise ValueError(f"max_episode_steps must be >= 1, got {max_episode_steps}")
+        max_episode_steps = check_integer(max_episode_steps, "max_episode_steps", low=1)
+        target = check_target(target)
         self.faces = load_faces(faces, hpid, dataset, cache_dir=cache_dir)
         self.series_pool = self._series_pool(split, series, train_persons)
         self.reward_fn = EpisodeReward(reward)
-        self.target = (float(target[0]), float(target[1]))
+        self.target = target
         self.max_episode_steps = int(max_episode_steps)
         self.render_mode = render_mode
         self.backend_name = backend
@@ -70,7 +129,7 @@ class FrontalShotBase(gym.Env):
 
     def _series_pool(self, split: str, series, train_persons) -> tuple[int, ...]:
         if series is not None:
-            pool = tuple(int(s) for s in series)
+            pool = tuple(check_integer(s, "series index") for s in series)
             bad = [s for s in pool if not 0 <= s < self.faces.n_series]
             if not pool or bad:
                 raise ValueError(f"series must be a non-empty list in [0, {self.faces.n_series - 1}], got {series}")
@@ -91,7 +150,7 @@ class FrontalShotBase(gym.Env):
         if unknown:
             raise ValueError(f"unknown reset option(s) {sorted(unknown)}; expected 'series', 'tilt', 'pan'")
         if "series" in options:
-            return options, int(options["series"])
+            return options, check_integer(options["series"], "reset option 'series'")
         return options, self.series_pool[int(self.np_random.integers(len(self.series_pool)))]
 
     def _start(self, series: int, tilt: float, pan: float) -> tuple[np.ndarray, dict]:

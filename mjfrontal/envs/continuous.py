@@ -1,11 +1,13 @@
 """Continuous control: commanded tilt and pan rates on the sphere, continuous poses."""
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from gymnasium import spaces
 
 from ..data.grid import PAN_RANGE, TILT_RANGE
-from .base import FrontalShotBase
+from .base import FrontalShotBase, check_real
 
 RATE_MAX = 30.0  # deg/s at |action| = 1
 DECISION_PERIOD = 0.5  # s per action: a full-rate action covers 15 deg, one grid step of pan
@@ -14,22 +16,31 @@ DECISION_PERIOD = 0.5  # s per action: a full-rate action covers 15 deg, one gri
 class FrontalShotContinuousEnv(FrontalShotBase):
     """Box([-1, 1]^2) action = (tilt rate, pan rate) as fractions of ``rate_max`` deg/s, held ``decision_period`` s.
 
-    Poses are continuous within tilt [-60, 60] and pan [-90, 90] (the flight stops at the bounds). Actions
-    outside [-1, 1] are clipped; non-finite actions raise. The reward is Eq. 7's raw reward on the continuous
-    error plus Eq. 8's bonus (+0.1 / -0.15) when the error changes by more than ``bonus_deadband`` (so hovering
-    at a pose, with its millimetre jitter, is neither rewarded nor punished); the default ``reward="paper"``
-    applies it from the first step, against the start pose's error. ``reset(options=...)`` takes
-    ``series``, ``tilt`` and ``pan`` (any real pose in range); missing ones are drawn uniformly.
+    Poses are continuous within tilt [-60, 60] and pan [-90, 90] (the flight stops at the bounds). The reward
+    is Eq. 7's raw reward on the continuous error plus Eq. 8's bonus (+0.1 / -0.15) when the error changes by
+    more than ``bonus_deadband`` (so hovering at a pose, with its millimetre jitter, is neither rewarded nor
+    punished); the default ``reward="paper"`` applies it from the first step, against the start pose's error.
+    ``reset(options=...)`` takes ``series``, ``tilt`` and ``pan`` (any finite real pose in range, not a bool
+    or a string); missing ones are drawn uniformly. ``rate_max`` and ``decision_period`` must be finite and
+    > 0, ``bonus_deadband`` finite and >= 0.
+
+    An action is an array-like of exactly shape (2,), as Gymnasium's ``Box.contains`` demands: a (1, 2) or
+    (2, 1) array is a ValueError, not flattened (a batch of one, or a transposed pair, is a bug upstream).
+    Its dtype may be any integer or float, float64 included (``Box.contains`` would refuse it for not casting
+    safely to float32, but the env computes the flight in float64 anyway); bool, complex, object and string
+    arrays are a TypeError. Non-finite values raise ValueError; finite ones outside [-1, 1] are clipped, as
+    SB3 clips its policies' actions to the Box.
     """
 
     def __init__(self, rate_max: float = RATE_MAX, decision_period: float = DECISION_PERIOD,
                  bonus_deadband: float = 1e-4, **kwargs):
         kwargs.setdefault("reward", "paper")  # Eq. 8 from the first step: no grid history to mimic here
         super().__init__(**kwargs)
-        if rate_max <= 0 or decision_period <= 0:
+        self.rate_max = check_real(rate_max, "rate_max", (0.0, math.inf))
+        self.decision_period = check_real(decision_period, "decision_period", (0.0, math.inf))
+        if self.rate_max == 0 or self.decision_period == 0:
             raise ValueError(f"rate_max and decision_period must be > 0, got {rate_max}, {decision_period}")
-        self.rate_max, self.decision_period = float(rate_max), float(decision_period)
-        self.reward_fn.deadband = float(bonus_deadband)
+        self.reward_fn.deadband = check_real(bonus_deadband, "bonus_deadband", (0.0, math.inf))
         self.action_space = spaces.Box(-1.0, 1.0, (2,), np.float32)
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -40,10 +51,17 @@ class FrontalShotContinuousEnv(FrontalShotBase):
         return self._start(int(series), tilt, pan)
 
     def step(self, action):
-        action = np.asarray(action, dtype=np.float64).reshape(-1)
+        try:
+            action = np.asarray(action)
+        except ValueError as exc:  # a ragged nesting of lists
+            raise ValueError(f"action must be 2 finite numbers (tilt rate, pan rate), got {action!r}") from exc
+        if action.dtype.kind not in "iuf":
+            raise TypeError(f"action must be 2 finite numbers (tilt rate, pan rate), got dtype {action.dtype}: "
+                            f"{action!r}")
         if action.shape != (2,) or not np.all(np.isfinite(action)):
-            raise ValueError(f"action must be 2 finite numbers (tilt rate, pan rate) in [-1, 1], got {action}")
-        tilt_rate, pan_rate = np.clip(action, -1.0, 1.0) * self.rate_max
+            raise ValueError(f"action must be 2 finite numbers (tilt rate, pan rate) of shape (2,), got shape "
+                             f"{action.shape}: {action}")
+        tilt_rate, pan_rate = np.clip(action.astype(np.float64), -1.0, 1.0) * self.rate_max
         self._turn_head()
         flight = self.backend.fly_rates(float(tilt_rate), float(pan_rate), self.decision_period)
         self._arrive(*self.backend.pose())
@@ -57,7 +75,4 @@ class FrontalShotContinuousEnv(FrontalShotBase):
 def _option(options: dict, key: str, bounds: tuple[float, float], rng: np.random.Generator) -> float:
     if key not in options:
         return float(rng.uniform(*bounds))
-    value = float(options[key])
-    if not bounds[0] <= value <= bounds[1]:
-        raise ValueError(f"reset option {key!r} must be in [{bounds[0]:g}, {bounds[1]:g}], got {options[key]!r}")
-    return value
+    return check_real(options[key], f"reset option {key!r}", bounds)

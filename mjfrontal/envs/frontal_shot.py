@@ -6,7 +6,7 @@ from gymnasium import spaces
 
 from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..data import PANS, TILTS
-from .base import FrontalShotBase
+from .base import FrontalShotBase, check_integer, check_real
 
 # The authors' action order, so their weights run unchanged: (name, tilt index step, pan index step).
 ACTIONS = (("stay", 0, 0), ("up", -1, 0), ("down", 1, 0), ("left", 0, -1), ("right", 0, 1))
@@ -20,6 +20,13 @@ class FrontalShotEnv(FrontalShotBase):
     Episodes are truncated, never terminated.
     ``reset(options={"series": i, "tilt": t, "pan": p})`` sets the start (grid degrees); any key left out
     is drawn from the env's seeded generator.
+
+    Actions follow Gymnasium's ``Discrete``: a Python int, a numpy integer scalar (``np.int64``, as SB3 passes)
+    or a 0-d integer array. Anything else is a TypeError: a float (1.0 or 1.5: ``Discrete.contains`` refuses
+    them too) and a bool (``Discrete.contains(True)`` is True only because Python's bool subclasses int; it
+    refuses ``np.True_``; True as "up" would hide a bug). An integer outside [0, 4] is a ValueError.
+    Reset-option poses must be grid values (a real number such as 15 or 15.0), else ValueError (TypeError for
+    a bool or a string).
     """
 
     def __init__(self, **kwargs):
@@ -36,9 +43,7 @@ class FrontalShotEnv(FrontalShotBase):
         return obs, info
 
     def step(self, action):
-        if not self.action_space.contains(action):
-            raise ValueError(f"action must be an int in [0, {len(ACTIONS) - 1}], got {action!r}")
-        name, d_tilt, d_pan = ACTIONS[int(action)]
+        name, d_tilt, d_pan = ACTIONS[check_integer(action, "action", 0, len(ACTIONS) - 1)]
         ti = min(max(self.tilt_index + d_tilt, 0), len(TILTS) - 1)
         pi = min(max(self.pan_index + d_pan, 0), len(PANS) - 1)
         self._turn_head()
@@ -55,7 +60,7 @@ class FrontalShotEnv(FrontalShotBase):
 def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.Generator) -> int:
     if key not in options:
         return int(rng.integers(len(index)))
-    value = options[key]
+    value = check_real(options[key], f"reset option {key!r}")
     if value not in index:
-        raise ValueError(f"reset option {key!r} must be one of the grid values {sorted(index)}, got {value!r}")
+        raise ValueError(f"reset option {key!r} must be one of the grid values {sorted(index)}, got {options[key]!r}")
     return index[value]

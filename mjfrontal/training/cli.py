@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..cli import ShotAction, count, seed
 from .config import PRESETS, DQNConfig, get_preset
 
 DESCRIPTION = ("Train the paper's DQN agent on the discrete env (train split), evaluating every --eval-every "
@@ -17,15 +18,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
                         help="paper: the authors' run (800k steps); default: a faster first run (the default); "
                              "smoke: a few hundred steps")
-    parser.add_argument("--total-steps", type=int, metavar="N",
+    parser.add_argument("--total-steps", type=count, metavar="N",
                         help="env steps to train for (overrides the preset)")
-    parser.add_argument("--eval-every", type=int, metavar="N", help="steps between checkpoints + evaluations")
-    parser.add_argument("--eval-episodes", type=int, metavar="N", help="protocol episodes per split (paper: 500)")
+    parser.add_argument("--eval-every", type=count, metavar="N", help="steps between checkpoints + evaluations")
+    parser.add_argument("--eval-episodes", type=count, metavar="N", help="protocol episodes per split (paper: 500)")
     parser.add_argument("--backend", choices=("lookup", "mujoco"), help="observation backend (default: lookup)")
-    parser.add_argument("--seed", type=int, help="training seed")
-    parser.add_argument("--shot", type=float, nargs=2, metavar=("TILT", "PAN"),
+    parser.add_argument("--seed", type=seed, help="training seed")
+    parser.add_argument("--shot", type=float, nargs=2, action=ShotAction, metavar=("TILT", "PAN"),
                         help="train for a non-frontal shot: the target tilt and pan (degrees; default 0 0)")
-    parser.add_argument("--threads", type=int, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
+    parser.add_argument("--threads", type=count, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
     parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
                         help="float32 convolutions even where the CPU has bf16")
     parser.add_argument("--fused", action=argparse.BooleanOptionalAction, default=None,
@@ -95,9 +96,6 @@ def run(args: argparse.Namespace) -> int:
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser = build_parser(prog)
     args = parser.parse_args(argv)
-    for name in ("total_steps", "eval_every", "eval_episodes", "threads"):
-        if getattr(args, name) is not None and getattr(args, name) < 1:
-            parser.error(f"--{name.replace('_', '-')} must be >= 1")
     try:
         return run(args)
     except (ValueError, FileNotFoundError, FileExistsError) as exc:

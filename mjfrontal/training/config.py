@@ -15,6 +15,7 @@ import torch
 from ..agents import fused as fused_kernels
 from ..agents.fused import native as native_update
 from ..envs.backends import BACKENDS
+from ..envs.base import check_target
 from ..envs.reward import VARIANTS
 
 
@@ -80,11 +81,15 @@ class DQNConfig:
     native: bool | None = None
 
     def __post_init__(self):
-        object.__setattr__(self, "shot", tuple(float(v) for v in self.shot))  # a JSON list reads back as a tuple
+        bad = []
+        try:  # a JSON list reads back as a tuple; the shot must be one a drone can take
+            object.__setattr__(self, "shot", check_target(self.shot, "shot"))
+        except (TypeError, ValueError) as exc:
+            bad.append(str(exc))
         positive = ("total_steps", "max_episode_steps", "buffer_size", "batch_size", "train_freq",
                     "target_update_interval", "exploration_steps", "eval_every", "eval_episodes", "eval_steps",
                     "keep_checkpoints")
-        bad = [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
+        bad += [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
         if self.learning_starts < 0 or self.gradient_steps < 0:
             bad.append("learning_starts and gradient_steps must be >= 0")
         if not 0 < self.gamma <= 1 or self.learning_rate <= 0:
@@ -93,8 +98,6 @@ class DQNConfig:
             bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
         if self.reward not in VARIANTS:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
-        if len(self.shot) != 2:
-            bad.append(f"shot={self.shot} (expected (tilt, pan))")
         if self.torch_threads is not None and self.torch_threads < 1:
             bad.append(f"torch_threads={self.torch_threads}")
         if bad:

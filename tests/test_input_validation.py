@@ -1,0 +1,379 @@
+"""Inputs that used to be accepted but wrong are refused with one clear error: non-finite weights in every
+format we load, a missing optional extra, out-of-range targets and shots, bad CLI numbers, and env inputs
+that Gymnasium's conventions do not take (bool actions, fractional series, batched continuous actions).
+
+Everything runs on the built-in procedural heads (lookup backend), so it needs no ../shared."""
+from __future__ import annotations
+
+import json
+import os
+import re
+import subprocess
+import sys
+
+import h5py
+import numpy as np
+import pytest
+import torch
+from gymnasium.utils.env_checker import check_env
+from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+from mjfrontal.agents import KerasWeightsError, OracleAgent, TableINet, load_keras_weights, make_agent
+from mjfrontal.agents.keras_import import _BNS, _CONVS, _DENSES
+from mjfrontal.agents.pose import PoseControllerAgent, save_pose_net
+from mjfrontal.agents.rates import save_rate_net
+from mjfrontal.agents.weights import WeightsError, check_finite
+from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
+from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
+from mjfrontal.training import DQNConfig, get_preset
+from mjfrontal.training.weights import save_qnet
+
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+OUT_OF_RANGE = [(TILT_RANGE[1] + 140, 0.0), (TILT_RANGE[0] - 1, 0.0), (0.0, PAN_RANGE[1] + 1),
+                (0.0, PAN_RANGE[0] - 0.5), (float("nan"), 0.0), (0.0, float("inf"))]
+
+
+# ---- the command line, run as a user runs it -------------------------------------------------------------
+
+def run_cli(*args: str, hide: tuple[str, ...] = ()) -> subprocess.CompletedProcess:
+    """``python -m mjfrontal.cli ARGS``; ``hide``: third-party modules made unimportable first, as on a
+    machine without them (the interpreter's own ``sys.modules[name] = None`` convention)."""
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    env.pop("MJFRONTAL_HPID", None)
+    if hide:
+        code = ("import runpy, sys\n" + "".join(f"sys.modules[{m!r}] = None\n" for m in hide)
+                + "runpy.run_module('mjfrontal.cli', run_name='__main__', alter_sys=True)")
+        cmd = [sys.executable, "-c", code, *args]
+    else:
+        cmd = [sys.executable, "-m", "mjfrontal.cli", *args]
+    return subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, check=False)
+
+
+def assert_refused(result: subprocess.CompletedProcess, message: str, one_line: bool = True) -> None:
+    """Exit code 2 and ``message`` on stderr's last line, no traceback (argparse prints its usage above
+    its error line; our own errors print the error line alone)."""
+    assert "Traceback" not in result.stderr, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert result.returncode == 2 and lines and message in lines[-1], result.stderr
+    if one_line:
+        assert len(lines) == 1, result.stderr
+
+
+@pytest.mark.parametrize("command, args, message", [
+    ("evaluate", ["--agent", "oracle", "--target", "200", "0"], "argument --target: tilt must be in [-60, 60], got 200"),
+    ("evaluate", ["--agent", "oracle", "--target", "nan", "0"], "argument --target: tilt must be finite, got nan"),
+    ("evaluate", ["--agent", "oracle", "--target", "0", "-91"], "argument --target: pan must be in [-90, 90], got -91"),
+    ("video", ["--agent", "oracle", "--target", "0", "inf"], "argument --target: pan must be finite, got inf"),
+    ("train", ["--shot", "200", "0"], "argument --shot: tilt must be in [-60, 60], got 200"),
+    ("train", ["--shot", "0", "nan"], "argument --shot: pan must be finite, got nan"),
+])
+def test_cli_refuses_targets_off_the_grid(command, args, message):
+    assert_refused(run_cli(command, *args), message, one_line=False)
+
+
+@pytest.mark.parametrize("command, args, message", [
+    ("evaluate", ["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+    ("evaluate", ["--steps", "-3"], "argument --steps: expected an integer >= 1, got '-3'"),
+    ("evaluate", ["--seed", "-1"], "argument --seed: expected an integer seed in [0, 4294967295], got '-1'"),
+    ("evaluate", ["--head-speed", "nan"], "argument --head-speed: expected a finite number >= 0, got 'nan'"),
+    ("track", ["--head-speed", "2", "-1"], "argument --head-speed: expected a finite number >= 0, got '-1'"),
+    ("track", ["--seed", "4294967296"], "argument --seed: expected an integer seed in [0, 4294967295]"),
+    ("video", ["--fps", "0"], "argument --fps: expected an integer >= 1, got '0'"),
+    ("train", ["--total-steps", "0"], "argument --total-steps: expected an integer >= 1, got '0'"),
+    ("train", ["--seed", "2.5"], "argument --seed: expected an integer seed in [0, 4294967295], got '2.5'"),
+    ("sweep", ["--seed-list", "1", "-2"], "argument --seed-list: expected an integer seed in [0, 4294967295]"),
+])
+def test_cli_refuses_bad_numbers(command, args, message):
+    agent = ["--agent", "oracle"] if command in ("evaluate", "track", "video") else []
+    assert_refused(run_cli(command, *agent, *args), message, one_line=False)
+
+
+def test_cli_takes_a_target_at_the_grid_corner(synthetic_faces, cache_dir, tmp_path):
+    result = run_cli("evaluate", "--agent", "oracle", "--dataset", "synthetic", "--cache-dir", str(cache_dir),
+                     "--backend", "lookup", "--episodes", "2", "--steps", "3", "--split", "test",
+                     "--target", str(TILT_RANGE[1]), str(PAN_RANGE[0]), "--json", str(tmp_path / "e.json"))
+    assert result.returncode == 0, result.stderr
+    assert json.loads((tmp_path / "e.json").read_text())["protocol"]["target"] == [TILT_RANGE[1], PAN_RANGE[0]]
+
+
+@pytest.mark.parametrize("command, args, hide, message", [
+    ("evaluate", ["--agent", "x.onnx"], ("onnxruntime",),
+     "an ONNX agent needs onnxruntime, which is not installed: pip install 'mjfrontal[deploy]'"),
+    ("evaluate", ["--agent", "x.onnx"], ("onnx",),
+     "an ONNX agent needs onnx, which is not installed: pip install 'mjfrontal[deploy]'"),
+    ("export-onnx", ["--agent", "models/dqn-default-synthetic.safetensors", "--out", "OUT/q.onnx"], ("onnx",),
+     "the ONNX export needs onnx, which is not installed: pip install 'mjfrontal[deploy]'"),
+    ("sweep", ["--preset", "smoke", "--seeds", "1", "--out", "OUT/sweep"], ("ray",),
+     "pip install 'mjfrontal[sweep]'"),
+])
+def test_cli_names_the_missing_extra(command, args, hide, message, tmp_path):
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    args = [os.path.join(repo, a) if a.startswith("models/") else a.replace("OUT", str(tmp_path)) for a in args]
+    if command == "evaluate":  # an ONNX file that exists: the missing package is the only fault
+        args[1] = str(tmp_path / "x.onnx")
+        (tmp_path / "x.onnx").write_bytes(b"not reached")
+    result = run_cli(command, *args, hide=hide)
+    assert_refused(result, message)
+    assert result.stderr.startswith(f"mjfrontal {command}: error: ")
+    assert not list(tmp_path.glob("q.onnx")) and not (tmp_path / "sweep").exists()
+
+
+def test_cli_refuses_non_finite_weights(tmp_path):
+    net = TableINet(5)
+    with torch.no_grad():
+        net.features[0].weight[0, 0, 0, 0] = float("nan")
+    path = save_qnet(net, tmp_path / "nan.safetensors")
+    assert_refused(run_cli("evaluate", "--agent", str(path)),
+                   f"{path}: tensor 'features.0.weight' holds 1 NaN and 0 infinite value(s)")
+
+
+# ---- non-finite weights, every format --------------------------------------------------------------------
+
+def _poisoned(n_outputs: int, value: float) -> TableINet:
+    net = TableINet(n_outputs)
+    with torch.no_grad():
+        net.head[-1].bias[1] = value
+    return net
+
+
+@pytest.mark.parametrize("save, n_outputs", [(save_qnet, 5), (save_pose_net, 2), (save_rate_net, 2)],
+                         ids=["dqn", "pose", "rates"])
+@pytest.mark.parametrize("value", [float("nan"), float("inf"), -float("inf")])
+def test_safetensors_with_non_finite_tensors_are_refused(save, n_outputs, value, tmp_path):
+    good = save(TableINet(n_outputs), tmp_path / "good.safetensors")
+    make_agent(str(good))  # the same file, finite, loads
+    bad = save(_poisoned(n_outputs, value), tmp_path / "bad.safetensors")
+    with pytest.raises(WeightsError, match=re.escape(str(bad)) + rf": tensor 'head.4.bias' holds .* of {n_outputs}; "):
+        make_agent(str(bad))
+
+
+def test_check_finite_is_shared_and_skips_integer_tensors(tmp_path):
+    class CheckpointLike(ValueError):
+        pass
+
+    tensors = {"steps": torch.tensor([2**40]), "mask": torch.tensor([True]), "w": torch.zeros(3, dtype=torch.bfloat16)}
+    check_finite(tensors, tmp_path / "model.safetensors", CheckpointLike)
+    tensors["w"][1] = float("inf")
+    with pytest.raises(CheckpointLike, match=r"model.safetensors: tensor 'w' holds 0 NaN and 1 infinite value"):
+        check_finite(tensors, tmp_path / "model.safetensors", CheckpointLike)
+
+
+def _write_keras_file(path, poison: str | None = None) -> None:
+    """An HDF5 file in the layout of the authors' Keras 2 full-model save (model_weights/<layer>/<layer>/
+    <weight>:0, Keras' HWIO kernels), with TableINet's shapes; ``poison``: the key given a NaN."""
+    net = TableINet()
+    convs = [m for m in net.features if isinstance(m, torch.nn.Conv2d)]
+    bns = [m for m in net.features if isinstance(m, torch.nn.BatchNorm2d)]
+    denses = [m for m in net.head if isinstance(m, torch.nn.Linear)]
+    weights = {}
+    for name, conv in zip(_CONVS, convs):
+        weights[f"{name}/{name}/kernel:0"] = conv.weight.detach().numpy().transpose(2, 3, 1, 0)
+        weights[f"{name}/{name}/bias:0"] = conv.bias.detach().numpy()
+    for name, bn in zip(_BNS, bns):
+        n = bn.num_features
+        for key, value in (("gamma", np.ones(n)), ("beta", np.zeros(n)), ("moving_mean", np.zeros(n)),
+                           ("moving_variance", np.ones(n))):
+            weights[f"{name}/{name}/{key}:0"] = value.astype(np.float32)
+    for name, dense in zip(_DENSES, denses):
+        weights[f"{name}/{name}/kernel:0"] = dense.weight.detach().numpy().T
+        weights[f"{name}/{name}/bias:0"] = dense.bias.detach().numpy()
+    with h5py.File(path, "w") as f:
+        group = f.create_group("model_weights")
+        for key, value in weights.items():
+            value = np.array(value, dtype=np.float32)
+            if key == poison:
+                value.flat[value.size // 2] = np.nan
+            group.create_dataset(key, data=value)
+
+
+@pytest.mark.parametrize("poison", ["conv_layer_2/conv_layer_2/kernel:0",
+                                    "batch_norm_layer_1/batch_norm_layer_1/moving_variance:0",
+                                    "rl_fc_2/rl_fc_2/bias:0"])
+def test_keras_hdf5_with_nan_is_refused(poison, tmp_path):
+    _write_keras_file(tmp_path / "clean.model")
+    load_keras_weights(tmp_path / "clean.model")  # the layout is right: only the NaN makes the difference
+    _write_keras_file(tmp_path / "hostile.model", poison)
+    with pytest.raises(KerasWeightsError, match=rf"hostile.model: tensor '{poison}' holds 1 NaN"):
+        make_agent(f"keras:{tmp_path / 'hostile.model'}")
+
+
+def test_onnx_with_non_finite_initializer_is_refused(tmp_path):
+    onnx = pytest.importorskip("onnx")
+    pytest.importorskip("onnxruntime")
+    from onnx import numpy_helper
+
+    from mjfrontal.deploy import OnnxAgent, export_onnx
+
+    path = export_onnx(make_agent(str(save_qnet(TableINet(5), tmp_path / "q.safetensors"))), tmp_path / "q.onnx")
+    OnnxAgent(path)  # the clean export loads
+    model = onnx.load(str(path))
+    init = max(model.graph.initializer, key=lambda t: numpy_helper.to_array(t).size)
+    array = numpy_helper.to_array(init).copy()
+    array.flat[3] = np.inf
+    init.CopyFrom(numpy_helper.from_array(array, init.name))
+    onnx.save(model, str(tmp_path / "bad.onnx"))
+    with pytest.raises(ValueError, match=re.escape(f"bad.onnx: tensor 'initializer {init.name}' holds 0 NaN and 1 infinite")):
+        make_agent(str(tmp_path / "bad.onnx"))
+
+
+# ---- targets and shots -----------------------------------------------------------------------------------
+
+@pytest.mark.parametrize("target", OUT_OF_RANGE)
+def test_targets_off_the_grid_are_refused_everywhere(target, synthetic_faces):
+    axis = "tilt" if not (TILT_RANGE[0] <= target[0] <= TILT_RANGE[1]) else "pan"
+    match = rf"target {axis} must be (in|finite)"
+    for env_class in (FrontalShotEnv, FrontalShotContinuousEnv):
+        with pytest.raises(ValueError, match=match):
+            env_class(faces=synthetic_faces, backend="lookup", target=target)
+    for spec in ("stay", "oracle"):
+        with pytest.raises(ValueError, match=match):
+            make_agent(spec, target)
+    with pytest.raises(ValueError, match=match):
+        OracleAgent(target)
+    with pytest.raises(ValueError, match=match):
+        PoseControllerAgent(TableINet(2), target=target)
+    with pytest.raises(ValueError, match=rf"invalid DQN config: shot {axis} must be"):
+        get_preset("smoke", shot=target)
+    with pytest.raises(ValueError, match=rf"shot {axis} must be"):
+        DQNConfig.from_dict({"shot": list(target)})
+
+
+@pytest.mark.parametrize("target", [(1,), (1, 2, 3), 0.0, "ab", (True, 0), ("15", 0)])
+def test_targets_that_are_no_pair_of_numbers(target, synthetic_faces):
+    with pytest.raises(TypeError, match="target"):
+        FrontalShotEnv(faces=synthetic_faces, backend="lookup", target=target)
+    with pytest.raises(ValueError, match="shot"):  # the config gathers its faults into one ValueError
+        get_preset("smoke", shot=target)
+
+
+def test_targets_on_the_grid_ranges_are_taken(synthetic_faces):
+    corner = (TILT_RANGE[0], PAN_RANGE[1])
+    env = FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup", target=np.array(corner))
+    assert env.target == corner and type(env.target[0]) is float
+    assert get_preset("smoke", shot=[np.int64(15), -30]).shot == (15.0, -30.0)
+    assert make_agent("oracle", corner).target == corner
+
+
+# ---- env inputs, by Gymnasium's conventions --------------------------------------------------------------
+
+@pytest.fixture
+def discrete(synthetic_faces):
+    env = FrontalShotEnv(faces=synthetic_faces, backend="lookup")
+    yield env
+    env.close()
+
+
+@pytest.fixture
+def continuous(synthetic_faces):
+    env = FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup")
+    yield env
+    env.close()
+
+
+@pytest.mark.parametrize("action", [True, False, np.True_, 1.0, np.float32(2), np.array([1]), "1", None])
+def test_discrete_actions_of_the_wrong_type(discrete, action):
+    discrete.reset(seed=0)
+    with pytest.raises(TypeError, match=r"action must be an integer in \[0, 4\]"):
+        discrete.step(action)
+
+
+@pytest.mark.parametrize("action", [5, -1, np.int64(7)])
+def test_discrete_actions_out_of_range(discrete, action):
+    discrete.reset(seed=0)
+    with pytest.raises(ValueError, match=r"action must be an integer in \[0, 4\]"):
+        discrete.step(action)
+
+
+def test_numpy_integer_actions_act_as_ints(discrete):
+    """SB3 passes np.int64 (and its predict a 0-d array); every integer type is the same move."""
+    def run(convert):
+        discrete.reset(options={"series": 3, "tilt": 0, "pan": 0})
+        return [(info["tilt"], info["pan"]) for info in (discrete.step(convert(a))[4] for a in (1, 4, 4, 2, 3, 0))]
+
+    expected = run(int)
+    for convert in (np.int64, np.int32, np.uint8, np.array):
+        assert run(convert) == expected
+
+
+@pytest.mark.parametrize("options, error, message", [
+    ({"series": 2.7}, TypeError, "reset option 'series' must be an integer, got 2.7"),
+    ({"series": 2.0}, TypeError, "reset option 'series' must be an integer, got 2.0"),
+    ({"series": True}, TypeError, "reset option 'series' must be an integer, got True"),
+    ({"series": "2"}, TypeError, "reset option 'series' must be an integer, got '2'"),
+    ({"series": 10_000}, ValueError, "reset option 'series' must be in"),
+    ({"tilt": False}, TypeError, "reset option 'tilt' must be a real number, got False"),
+    ({"pan": "15"}, TypeError, "reset option 'pan' must be a real number, got '15'"),
+    ({"tilt": float("nan")}, ValueError, "reset option 'tilt' must be finite"),
+])
+def test_bad_reset_options(discrete, continuous, options, error, message):
+    for env in (discrete, continuous):
+        with pytest.raises(error, match=message):
+            env.reset(options=options)
+
+
+def test_reset_poses_off_the_grid(discrete, continuous):
+    with pytest.raises(ValueError, match="reset option 'tilt' must be one of the grid values"):
+        discrete.reset(options={"tilt": 2.7})
+    with pytest.raises(ValueError, match=r"reset option 'pan' must be in \[-90, 90\]"):
+        continuous.reset(options={"pan": -90.5})
+
+
+def test_reset_options_of_numpy_types(discrete, continuous):
+    _, info = discrete.reset(options={"series": np.int64(5), "tilt": np.float64(15.0), "pan": np.int32(-45)})
+    assert (info["series"], info["tilt"], info["pan"]) == (5, 15, -45)
+    _, info = continuous.reset(options={"series": np.uint8(4), "tilt": np.float32(12.5), "pan": 7})
+    assert (info["series"], info["tilt"], info["pan"]) == (4, 12.5, 7.0)
+
+
+@pytest.mark.parametrize("kwargs, error, message", [
+    ({"series": (1, 2.7)}, TypeError, "series index must be an integer, got 2.7"),
+    ({"max_episode_steps": 2.5}, TypeError, "max_episode_steps must be an integer >= 1, got 2.5"),
+    ({"max_episode_steps": 0}, ValueError, "max_episode_steps must be an integer >= 1, got 0"),
+])
+def test_bad_constructor_numbers(synthetic_faces, kwargs, error, message):
+    for env_class in (FrontalShotEnv, FrontalShotContinuousEnv):
+        with pytest.raises(error, match=message):
+            env_class(faces=synthetic_faces, backend="lookup", **kwargs)
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"rate_max": float("nan")}, "rate_max must be finite"), ({"decision_period": 0}, "must be > 0"),
+    ({"bonus_deadband": -1e-3}, "bonus_deadband must be in"), ({"rate_max": float("inf")}, "rate_max must be finite"),
+])
+def test_bad_continuous_constructor_numbers(synthetic_faces, kwargs, message):
+    with pytest.raises(ValueError, match=message):
+        FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup", **kwargs)
+
+
+@pytest.mark.parametrize("action, error, message", [
+    (np.zeros((1, 2), np.float32), ValueError, r"of shape \(2,\), got shape \(1, 2\)"),
+    (np.zeros((2, 1), np.float32), ValueError, r"of shape \(2,\), got shape \(2, 1\)"),
+    (np.zeros(1, np.float32), ValueError, r"got shape \(1,\)"),
+    (0.5, ValueError, r"got shape \(\)"),
+    ([[0.1], [0.1, 0.2]], ValueError, "action must be 2 finite numbers"),
+    (np.array([True, False]), TypeError, "got dtype bool"),
+    ([0.5, None], TypeError, "got dtype object"),
+    (np.array([0.5 + 1j, 0]), TypeError, "got dtype complex128"),
+    (np.array([np.nan, 0.0]), ValueError, "2 finite numbers"),
+])
+def test_bad_continuous_actions(continuous, action, error, message):
+    continuous.reset(seed=0)
+    with pytest.raises(error, match=message):
+        continuous.step(action)
+
+
+def test_continuous_actions_of_any_real_dtype_act_alike(continuous):
+    def run(action):
+        continuous.reset(options={"series": 1, "tilt": 0.0, "pan": 0.0})
+        return [continuous.step(action)[4]["pan"] for _ in range(2)]
+
+    expected = run(np.array([0.25, -0.5], np.float32))
+    assert run([0.25, -0.5]) == expected and run(np.array([0.25, -0.5])) == expected
+    assert run(np.array([0, 1], np.int64)) == run(np.array([0.0, 1.0], np.float32))
+
+
+def test_env_checkers_pass(discrete, continuous):
+    for env in (discrete, continuous):
+        check_env(env)
+        sb3_check_env(env, warn=True)
