@@ -16,7 +16,7 @@ import cv2
 import numpy as np
 from tqdm.auto import tqdm
 
-from .cache import cache_root, load_entry, write_entry
+from .cache import cache_root, load_or_build
 from .faceset import FaceSet
 from .grid import POSE_INDEX, POSES, SERIES_PER_PERSON, series_id
 
@@ -48,13 +48,13 @@ def load_hpid(path: str | os.PathLike | None = None, cache_dir: str | os.PathLik
     files = scan(root)
     key = _cache_key(files)
     entry_dir = cache_root(cache_dir) / f"hpid-{key}"
-    cached = load_entry(entry_dir, ("crops", "views"))
-    if cached is None:
+
+    def build():
         crops, views = _decode(files, progress)
-        write_entry(entry_dir, {"crops": crops, "views": views},
-                    {"source": str(root), "format": _FORMAT_VERSION, "n_series": len(files)})
-        cached = load_entry(entry_dir, ("crops", "views"))
-    arrays, _ = cached
+        return ({"crops": crops, "views": views},
+                {"source": str(root), "format": _FORMAT_VERSION, "n_series": len(files)})
+
+    arrays, _ = load_or_build(entry_dir, ("crops", "views"), build)
     return FaceSet(crops=arrays["crops"], views=arrays["views"], source=str(root))
 
 

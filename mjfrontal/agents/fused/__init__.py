@@ -4,28 +4,30 @@ the pieces around it: the image conversion, the conv weights (batch norm folded 
 torch runs batch norm, max-pool and relu as separate passes, and its channels-last bfloat16 kernels for the
 first two are slow on a CPU: on the paper preset's batch of 32 they cost more than the convolutions. Here
 each direction is one pass over the conv output (``block.cpp``). The library is compiled on first use with
-the machine's C++ compiler into the cache folder and loaded with ctypes; ``available()`` says whether that
-worked, and callers fall back to torch's modules when it did not. :mod:`.native` builds the same kernels
+the machine's C++ compiler into the cache folder (its checksum recorded and checked before each load) and
+loaded with ctypes; ``available()`` says whether that worked, and callers fall back to torch's modules when
+it did not. :mod:`.native` builds the same kernels
 into a torch extension with the whole DQN update around them (``update.cpp``).
 """
 from __future__ import annotations
 
 import ctypes
+import functools
 import hashlib
 import os
 import platform
 import shutil
 import subprocess
-import tempfile
-from functools import lru_cache
+import threading
 from pathlib import Path
 
 import torch
 import torch.nn.functional as F
 
-from ...data.cache import cache_root
+from ...data.cache import cache_root, ensure
 
 SOURCE = Path(__file__).with_name("block.cpp")
+LIBRARY = "block.so"
 FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC", "-std=c++17"]
 ABI_VERSION = 8
 
@@ -42,32 +44,74 @@ def _cpu_flags() -> str:
         return platform.processor()
 
 
-def build(cache_dir: str | os.PathLike | None = None) -> Path:
-    """Compile ``block.cpp`` (once per source, compiler, flags and CPU) and return the library's path."""
+def _compiler() -> tuple[str, str]:
+    """The C++ compiler ($CXX, else g++, c++ or clang++) and its ``--version`` output."""
     compiler = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")
     if compiler is None:
         raise KernelBuildError("no C++ compiler found (set $CXX, or install g++)")
-    source = SOURCE.read_bytes()
-    key = hashlib.sha256(b"\0".join([source, compiler.encode(), " ".join(FLAGS).encode(),
-                                     _cpu_flags().encode()])).hexdigest()[:16]
-    folder = cache_root(cache_dir) / "kernels"
-    lib = folder / f"block-{key}.so"
-    if lib.is_file():
-        return lib
-    folder.mkdir(parents=True, exist_ok=True)
-    with tempfile.TemporaryDirectory(dir=folder) as tmp:  # concurrent builders each rename a complete file
-        out = Path(tmp) / lib.name
+    try:
+        result = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60,
+                                check=False)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
+    if result.returncode != 0:
+        raise KernelBuildError(f"{compiler} --version failed:\n{result.stderr[-2000:]}")
+    return compiler, result.stdout
+
+
+def build(cache_dir: str | os.PathLike | None = None) -> Path:
+    """Compile ``block.cpp`` and return the library's path. Built once per source, compiler (and its
+    version), flags and CPU into a cache folder that records the library's checksum; a cached library is
+    checked against it before use and built again when damaged."""
+    compiler, version = _compiler()
+    key = hashlib.sha256(b"\0".join([SOURCE.read_bytes(), compiler.encode(), version.encode(),
+                                     " ".join(FLAGS).encode(), _cpu_flags().encode()])).hexdigest()[:16]
+    folder = cache_root(cache_dir) / "kernels" / f"block-{key}"
+
+    def compile_into(tmp: Path) -> dict:
         try:
-            result = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", str(out)], capture_output=True, text=True)
+            result = subprocess.run([compiler, *FLAGS, str(SOURCE), "-o", str(tmp / LIBRARY)],
+                                    capture_output=True, text=True, check=False)
         except OSError as e:
             raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
         if result.returncode != 0:
             raise KernelBuildError(f"{compiler} failed on {SOURCE}:\n{result.stderr[-2000:]}")
-        os.replace(out, lib)
-    return lib
+        return {"compiler": compiler, "version": (version.strip().splitlines() or [""])[0], "flags": FLAGS}
+
+    ensure(folder, compile_into, expect=(LIBRARY,))
+    return folder / LIBRARY
 
 
-@lru_cache(maxsize=None)
+class once:
+    """``fn()``'s result, or the KernelBuildError (or OSError) it raised, computed once per process:
+    ``available()`` runs on every forward pass, and ``lru_cache`` keeps no exception, so a failing compiler
+    would run again each time."""
+
+    def __init__(self, fn):
+        self.fn, self.lock, self.outcome = fn, threading.Lock(), None
+        functools.update_wrapper(self, fn)
+
+    def _run(self) -> tuple:
+        if self.outcome is None:
+            with self.lock:
+                if self.outcome is None:
+                    try:
+                        self.outcome = (self.fn(), None)
+                    except (KernelBuildError, OSError) as e:
+                        self.outcome = (None, e)
+        return self.outcome
+
+    def __call__(self):
+        value, error = self._run()
+        if error is not None:
+            raise KernelBuildError(str(error)) from error  # a new exception: a re-raised one grows its traceback
+        return value
+
+    def ok(self) -> bool:
+        return self._run()[1] is None
+
+
+@once
 def _library() -> ctypes.CDLL:
     lib = ctypes.CDLL(str(build()))
     if lib.mjf_abi_version() != ABI_VERSION:
@@ -76,12 +120,8 @@ def _library() -> ctypes.CDLL:
 
 
 def available() -> bool:
-    """The kernels built and loaded on this machine."""
-    try:
-        _library()
-    except (KernelBuildError, OSError):
-        return False
-    return True
+    """The kernels built and loaded on this machine (tried once per process)."""
+    return _library.ok()
 
 
 _SUFFIX = {torch.float32: "f32", torch.bfloat16: "bf16"}

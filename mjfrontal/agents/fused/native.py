@@ -1,5 +1,6 @@
 """DoubleDQN's fused update as one C++ call (``update.cpp``): a torch extension built on first use, with
-``torch.utils.cpp_extension``, from ``update.cpp`` and ``block.cpp`` into the kernel cache folder.
+``torch.utils.cpp_extension``, from ``update.cpp`` and ``block.cpp`` into the kernel cache folder, where its
+checksum is recorded and checked before each load (a damaged library is built again).
 
 It runs the same ATen ops and kernels as the Python fused path, in the same order (the tests hold it to the
 bit), with the double-Q target and the upper convs' weight gradients on a C++ worker thread. ``available()``
@@ -9,33 +10,61 @@ from __future__ import annotations
 
 import hashlib
 import os
-from functools import lru_cache
+import shutil
+import subprocess
+from pathlib import Path
 
 import torch
 
-from ...data.cache import cache_root
-from . import FLAGS, SOURCE, KernelBuildError, _cpu_flags
+from ...data.cache import cache_root, ensure
+from . import FLAGS, SOURCE, KernelBuildError, _cpu_flags, once
 
 UPDATE_SOURCE = SOURCE.with_name("update.cpp")
 # block.cpp's flags (its kernels must round as the ctypes library's do); the extension adds its own PIC/shared.
 CFLAGS = [f for f in FLAGS if f not in ("-shared", "-fPIC", "-std=c++17")] + ["-std=c++20", "-w"]
+LIBRARY = "mjfrontal_update.so"
 
 
-@lru_cache(maxsize=None)
+def build_dir(cache_dir: str | os.PathLike | None = None) -> Path:
+    """The cache folder of the extension for these sources, flags, compiler (and its version), torch and CPU."""
+    compiler = os.environ.get("CXX", "c++")  # what cpp_extension compiles with
+    try:
+        version = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60,
+                                 check=False).stdout
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
+    key = hashlib.sha256(b"\0".join([UPDATE_SOURCE.read_bytes(), SOURCE.read_bytes(), " ".join(CFLAGS).encode(),
+                                     compiler.encode(), version.encode(), torch.__version__.encode(),
+                                     _cpu_flags().encode()])).hexdigest()[:16]
+    return cache_root(cache_dir) / "kernels" / f"update-{key}"
+
+
+@once
 def _ops():
+    """Build the extension (in a temp folder: only the library is kept, its checksum recorded) or check the
+    cached one against its checksum, then load it."""
     from torch.utils import cpp_extension
 
-    key = hashlib.sha256(b"\0".join([UPDATE_SOURCE.read_bytes(), SOURCE.read_bytes(), " ".join(CFLAGS).encode(),
-                                     torch.__version__.encode(), _cpu_flags().encode()])).hexdigest()[:16]
-    folder = cache_root() / "kernels" / f"update-{key}"
-    folder.mkdir(parents=True, exist_ok=True)
     _ninja_on_path()
-    try:
-        cpp_extension.load(name="mjfrontal_update", sources=[str(UPDATE_SOURCE), str(SOURCE)],
-                           extra_cflags=CFLAGS, build_directory=str(folder), is_python_module=False,
-                           verbose=False)
-    except (RuntimeError, OSError, ImportError) as e:  # a compiler error, or no ninja
-        raise KernelBuildError(f"cannot build the C++ update from {UPDATE_SOURCE}: {e}") from e
+    folder, loaded = build_dir(), []
+
+    def compile_into(tmp: Path) -> dict:
+        try:
+            path = cpp_extension.load(name="mjfrontal_update", sources=[str(UPDATE_SOURCE), str(SOURCE)],
+                                      extra_cflags=CFLAGS, build_directory=str(tmp), is_python_module=False,
+                                      verbose=False)
+        except (RuntimeError, OSError, ImportError) as e:  # a compiler error, or no ninja
+            raise KernelBuildError(f"cannot build the C++ update from {UPDATE_SOURCE}: {e}") from e
+        loaded.append(True)  # by cpp_extension: only the library is kept, under a fixed name
+        for leftover in tmp.iterdir():
+            if leftover.name != Path(path).name:
+                (shutil.rmtree if leftover.is_dir() else os.unlink)(leftover)
+        os.replace(path, tmp / LIBRARY)
+        return {"torch": torch.__version__, "cflags": CFLAGS}
+
+    ensure(folder, compile_into, expect=(LIBRARY,))
+    if not loaded:  # a sound library from an earlier build (a concurrent builder's, or this one's kept)
+        torch.ops.load_library(str(folder / LIBRARY))
     return torch.ops.mjfrontal
 
 
@@ -52,12 +81,8 @@ def _ninja_on_path() -> None:
 
 
 def available() -> bool:
-    """The C++ update built and loaded on this machine."""
-    try:
-        _ops()
-    except KernelBuildError:
-        return False
-    return True
+    """The C++ update built and loaded on this machine (tried once per process)."""
+    return _ops.ok()
 
 
 def default(fused: bool, target_cache: bool) -> bool:

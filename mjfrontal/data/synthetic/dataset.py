@@ -3,8 +3,9 @@ HPID loader like the real database, so every HPID feature works on it."""
 from __future__ import annotations
 
 import os
+from dataclasses import asdict
 
-from ..cache import cache_root
+from ..cache import cache_root, ensure
 from ..faceset import FaceSet
 from ..grid import SERIES_PER_PERSON
 from ..hpid import load_hpid
@@ -35,8 +36,14 @@ def load_synthetic(persons: int = PERSONS, seed: int = SEED, cache_dir: str | os
     if not capture.is_default:
         name += f"-c{capture.key()}"
     folder = cache_root(cache_dir) / name
-    if not folder.is_dir():
-        export_hpid(folder, persons=persons, seed=seed, progress=progress, workers=workers, capture=capture)
+
+    def render(tmp):
+        export_hpid(tmp, persons=persons, seed=seed, progress=progress, workers=workers, capture=capture)
+        return {"persons": persons, "seed": seed, "capture": asdict(capture)}
+
+    # the export is a cache folder like the decoded arrays: every file's checksum recorded, checked on each
+    # load, rendered again when damaged (concurrent renderers of one folder are safe)
+    ensure(folder, render)
     faces = load_hpid(folder, cache_dir=cache_dir, progress=progress)
     # a calibrated capture maps labels to other head rotations: only the billboard of its crops is that
     # capture, so no live heads for it
