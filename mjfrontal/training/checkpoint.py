@@ -6,7 +6,8 @@ A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
   replay.npz              the replay buffer arrays, pos and full; the target-value cache and its validity
                           (DoubleDQN's target_cache); numpy's global RNG keys; torch's RNG state
   state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
-It is written into a temporary folder and renamed into place, so a folder with its final name is complete.
+It is written into a temporary folder and renamed into place, and an old one is renamed away before it is
+deleted, so a folder with its final name is complete.
 """
 from __future__ import annotations
 
@@ -114,12 +115,22 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
     for name in FILES:
         with open(tmp / name, "rb") as f:
             os.fsync(f.fileno())
-    if final.exists():
-        shutil.rmtree(final)
+    replaced = _hide(final) if final.exists() else None
     os.rename(tmp, final)
+    if replaced is not None:
+        shutil.rmtree(replaced, ignore_errors=True)
     for old in list_checkpoints(out_dir)[:-keep]:
-        shutil.rmtree(old, ignore_errors=True)
+        shutil.rmtree(_hide(old), ignore_errors=True)
     return final
+
+
+def _hide(folder: Path) -> Path:
+    """Rename a checkpoint folder out of the listing before it is deleted: a kill during the deletion must not
+    leave a half-deleted folder under a checkpoint's name (train_dqn removes the leftover at its next start)."""
+    hidden = folder.with_name(f".tmp-old-{folder.name}-{os.getpid()}")
+    shutil.rmtree(hidden, ignore_errors=True)
+    os.rename(folder, hidden)
+    return hidden
 
 
 def read_state(path: str | os.PathLike) -> dict:
