@@ -1,4 +1,9 @@
-"""Resuming: a resumed run continues exactly where the uninterrupted one was, also after a SIGKILL."""
+"""Resuming through the command line: `mjfrontal train`, killed with SIGKILL after a checkpoint and stopped
+cleanly at another (--total-steps), then resumed, ends with the same run folder, bit for bit, as the same
+command left alone. Each preset with its own defaults (bf16, the target cache, and for the paper preset the
+fused kernels, the td thread and the C++ update, where the CPU and compiler have them), on the procedural
+heads, with fewer steps and evaluation episodes so that it stays short.
+"""
 import csv
 import json
 import os
@@ -10,84 +15,179 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import torch
+from safetensors import safe_open
 from safetensors.torch import load_file
 
-from mjfrontal.agents import fused
-from mjfrontal.training import get_preset, list_checkpoints, train_dqn
-from mjfrontal.training.checkpoint import FILES, read_state
+from mjfrontal.training import get_preset, list_checkpoints
+from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
+from mjfrontal.training.dqn import make_env, make_model
 
 REPO = Path(__file__).resolve().parents[1]
-
+CI = os.environ.get("CI", "").lower() == "true"
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
+# preset: its command-line flags, then the interruptions in order: SIGKILL once the checkpoint at that step is
+# written, or a clean stop there (--total-steps); each followed by --resume with the full --total-steps.
+RUNS = {
+    "smoke": (["--total-steps", "600"], [("kill", 200), ("stop", 400)]),
+    # the default preset's buffer (10,000 entries, 250 MB a checkpoint) and first update at step 1,001: few
+    # checkpoints, the kill after learning has started
+    "default": (["--total-steps", "1200", "--eval-every", "550", "--eval-episodes", "3"],
+                [("stop", 550), ("kill", 1100)]),
+    "paper": (["--total-steps", "1000", "--eval-every", "300", "--eval-episodes", "3"], [("kill", 600), ("stop", 900)]),
+}
 
-def _rows(path):
+
+def _command(out: Path, cache_dir: Path, *flags) -> list[str]:
+    return [sys.executable, "-m", "mjfrontal.cli", "train", "--dataset", "synthetic", "--cache-dir", str(cache_dir),
+            "--out", str(out), "--no-progress", *flags]
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env.pop("MJFRONTAL_HPID", None)  # the procedural heads, whatever the machine has configured
+    return env
+
+
+def _train(out: Path, cache_dir: Path, *flags) -> None:
+    done = subprocess.run(_command(out, cache_dir, *flags), cwd=REPO, env=_env(), capture_output=True, text=True,
+                          timeout=600)
+    assert done.returncode == 0, done.stderr[-3000:]
+
+
+def _kill_after(out: Path, cache_dir: Path, step: int, *flags) -> None:
+    """Run the command and SIGKILL it once its checkpoint at ``step`` is complete (the folder has its name)."""
+    ckpt = out / "checkpoints" / f"step_{step:07d}"
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out.parent / f"{out.name}-killed-{step}.log", "w+") as log:
+        proc = subprocess.Popen(_command(out, cache_dir, *flags), cwd=REPO, env=_env(), stdout=log, stderr=log)
+        deadline = time.monotonic() + 600  # only so that a broken run cannot hang the suite
+        while not ckpt.exists() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.02)
+        proc.send_signal(signal.SIGKILL)
+        proc.wait()
+        log.seek(0)
+        assert proc.returncode == -signal.SIGKILL and ckpt.exists(), log.read()[-3000:]
+
+
+def _with_total(flags: list[str], steps: int | None):
+    """``flags`` with ``--total-steps steps`` (None: the value it has)."""
+    i = flags.index("--total-steps") + 1
+    return flags[i] if steps is None else [*flags[:i], str(steps), *flags[i + 1:]]
+
+
+def _rows(path: Path, drop=()) -> list[dict]:
     with open(path, newline="") as f:
-        return list(csv.DictReader(f))
+        return [{k: v for k, v in row.items() if k not in drop} for row in csv.DictReader(f)]
 
 
-@pytest.mark.parametrize("speed", [
-    {}, pytest.param({"fused": True, "td_thread": True}, id="fused",
-                     marks=pytest.mark.skipif(not fused.available() and os.environ.get("CI") != "true", reason="no C++ compiler for the kernels"))])
-def test_resumed_run_equals_uninterrupted(faces, tmp_path, speed):
-    # float32, no target cache: bit-for-bit reproducible, so the two runs can be compared exactly
-    config = get_preset("smoke", bf16=False, target_cache=False, torch_threads=1, **speed)
-    whole = train_dqn(config, faces, tmp_path / "whole", progress=False)
-    train_dqn(config.replace(total_steps=200), faces, tmp_path / "split", progress=False)
-    split = train_dqn(config, faces, tmp_path / "split", resume=True, progress=False)
-
-    for key in ("steps", "episodes", "updates", "epsilon", "table3"):
-        assert split[key] == whole[key], key
-    a, b = (read_state(Path(s["checkpoint"])) for s in (whole, split))
-    for key in ("num_timesteps", "n_updates", "n_calls", "episodes", "exploration_rate", "env_rng",
-                "action_space_rng", "np_global"):
-        assert a[key] == b[key], key
-    wa, wb = (load_file(str(Path(s["checkpoint"]) / "model.safetensors")) for s in (whole, split))
-    assert all(np.array_equal(wa[k].numpy(), wb[k].numpy()) for k in wa)
-    replay_a, replay_b = (Path(s["checkpoint"]) / "replay.npz" for s in (whole, split))
-    with np.load(replay_a) as ra, np.load(replay_b) as rb:
-        assert all(np.array_equal(ra[k], rb[k]) for k in ra.files)
-    drop_speed = lambda rows: [{k: v for k, v in r.items() if k != "steps_per_s"} for r in rows]  # noqa: E731
-    assert drop_speed(_rows(tmp_path / "split" / "log.csv")) == drop_speed(_rows(tmp_path / "whole" / "log.csv"))
+def _metadata(path: Path) -> dict:
+    with safe_open(str(path), "pt") as f:
+        return f.metadata()
 
 
-def test_sigkill_then_resume(hpid_path, cache_dir, faces, tmp_path):
-    out = tmp_path / "run"
-    cmd = [sys.executable, str(REPO / "training" / "train_dqn.py"), "--preset", "smoke", "--hpid", str(hpid_path),
-           "--cache-dir", str(cache_dir), "--out", str(out), "--eval-every", "200", "--threads", "1",
-           "--no-progress"]
-    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-    first = out / "checkpoints" / "step_0000200"
-    deadline = time.monotonic() + 120
-    while not first.exists() and proc.poll() is None and time.monotonic() < deadline:
-        time.sleep(0.02)
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+def _assert_same_tensors(a: Path, b: Path) -> None:
+    """The same tensors, bit for bit, and metadata (the files' bytes may not be: safetensors writes the metadata
+    in a hash map's order, which changes from process to process)."""
+    assert _metadata(a) == _metadata(b), a.name
+    ta, tb = load_file(str(a)), load_file(str(b))
+    assert sorted(ta) == sorted(tb), a.name
+    for k in ta:
+        assert ta[k].dtype == tb[k].dtype and ta[k].shape == tb[k].shape, f"{a.name} {k}"
+        diff = (ta[k].double() - tb[k].double()).abs().max().item() if ta[k].numel() else 0.0
+        assert diff == 0 and ta[k].numpy().tobytes() == tb[k].numpy().tobytes(), f"{a}: {k} differs by {diff}"
 
-    # whatever the kill interrupted, a folder with a checkpoint's name is complete
-    ckpts = list_checkpoints(out)
-    assert ckpts and ckpts[-1].name == "step_0000200"
-    for c in ckpts:
-        assert sorted(p.name for p in c.iterdir()) == sorted(FILES)
-        read_state(c)
-    before = read_state(ckpts[-1])
-    assert before["num_timesteps"] == before["n_calls"] == 200
 
-    done = subprocess.run(cmd + ["--resume"], cwd=REPO, capture_output=True, text=True, timeout=300)
-    assert done.returncode == 0, done.stderr[-2000:]
-    config = get_preset("smoke")
-    after = read_state(list_checkpoints(out)[-1])
-    assert after["num_timesteps"] == after["n_calls"] == 400
-    assert after["n_updates"] == 400 - config.learning_starts  # as many updates as an uninterrupted run
-    assert after["exploration_rate"] == pytest.approx(config.epsilon(400))
-    assert after["episodes"] == 8
-    rows = _rows(out / "log.csv")
-    assert [int(r["step"]) for r in rows] == list(range(50, 401, 50))  # no step logged twice or lost
-    assert [float(r["epsilon"]) for r in rows] == pytest.approx([config.epsilon(int(r["step"])) for r in rows],
-                                                                abs=1e-5)
-    assert [int(r["step"]) for r in _rows(out / "table3.csv")] == [0, 200, 400]
-    assert (out / "best.safetensors").is_file()
-    assert not list((out / "checkpoints").glob(".tmp-*"))
-    assert json.loads((out / "config.json").read_text())["preset"] == "smoke"
+def _assert_same_run(whole: Path, resumed: Path, stopped_at: int) -> None:
+    """Everything a run folder holds, bit for bit, but the wall-clock speed in log.csv (and tb/'s times)."""
+    assert json.loads((resumed / "config.json").read_text()) == json.loads((whole / "config.json").read_text())
+    # weights at every checkpoint: the first one that differs tells which interruption broke it
+    names = sorted(p.name for p in (whole / "weights").iterdir())
+    assert sorted(p.name for p in (resumed / "weights").iterdir()) == names
+    for name in names:
+        _assert_same_tensors(whole / "weights" / name, resumed / "weights" / name)
+    _assert_same_tensors(whole / "best.safetensors", resumed / "best.safetensors")
+    assert (resumed / "table3.csv").read_bytes() == (whole / "table3.csv").read_bytes()
+    assert _rows(resumed / "log.csv", drop=("steps_per_s",)) == _rows(whole / "log.csv", drop=("steps_per_s",))
+
+    ckpts = [p.name for p in list_checkpoints(whole)]
+    assert [p.name for p in list_checkpoints(resumed)] == ckpts
+    for name in ckpts:
+        a, b = whole / "checkpoints" / name, resumed / "checkpoints" / name
+        assert sorted(p.name for p in b.iterdir()) == sorted(FILES)
+        sa, sb = read_state(a), read_state(b)  # counters, exploration rate, RNG states, config
+        if name == f"step_{stopped_at:07d}":  # written by the shorter command: its config, its schedule's
+            for key in ("config", "progress_remaining", "exploration_rate"):  # (the resume recomputes them)
+                sa.pop(key), sb.pop(key)
+        assert sa == sb, name
+        for f in ("model.safetensors", "optimizer.safetensors"):
+            _assert_same_tensors(a / f, b / f)
+        with np.load(a / "replay.npz") as ra, np.load(b / "replay.npz") as rb:
+            assert sorted(rb.files) == sorted(ra.files)
+            for k in ra.files:  # the buffer, its position and full flag, the target cache, the RNG keys
+                assert ra[k].dtype == rb[k].dtype and np.array_equal(ra[k], rb[k]), f"{name}/replay.npz: {k}"
+    assert not list((resumed / "checkpoints").glob(".tmp-*"))
+
+
+@pytest.mark.parametrize("preset", sorted(RUNS))
+def test_killed_and_stopped_runs_resume_bit_for_bit(preset, synthetic_faces, cache_dir, tmp_path):
+    flags, interruptions = RUNS[preset]
+    flags = ["--preset", preset, *flags]
+    total = int(_with_total(flags, None))
+    whole, resumed = tmp_path / "whole", tmp_path / "resumed"
+    _train(whole, cache_dir, *flags)
+
+    command = flags  # the first run is the command as a user runs it, then the resumes
+    for kind, step in interruptions:
+        if kind == "kill":
+            _kill_after(resumed, cache_dir, step, *command)
+            ckpts = list_checkpoints(resumed)
+            assert ckpts[-1].name == f"step_{step:07d}"
+            for c in ckpts:  # whatever the kill interrupted, a folder with a checkpoint's name is complete
+                assert sorted(p.name for p in c.iterdir()) == sorted(FILES)
+                read_state(c)
+        else:
+            _train(resumed, cache_dir, *_with_total(command, step))  # the same, with --total-steps step
+            assert read_state(list_checkpoints(resumed)[-1])["num_timesteps"] == step
+        command = ["--resume", "--total-steps", str(total)]
+    _train(resumed, cache_dir, *command)
+
+    config = json.loads((whole / "config.json").read_text())
+    assert config["preset"] == preset and config["total_steps"] == total
+    assert config["target_cache"]  # every preset's buffer is at most 16 target intervals
+    if preset == "paper" and CI:  # the fused kernels and the C++ update must build on CI
+        assert config["fused"] and config["native"] and config["td_thread"]
+    state = read_state(list_checkpoints(whole)[-1])
+    assert state["num_timesteps"] == state["n_calls"] == total
+    assert state["n_updates"] == total - config["learning_starts"]
+    assert [int(r["step"]) for r in _rows(whole / "log.csv")] == list(range(50, total + 1, 50))
+    _assert_same_run(whole, resumed, stopped_at=next(step for kind, step in interruptions if kind == "stop"))
+
+
+def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
+    """The target-value cache and its validity come back exactly; a cache that does not fit is named."""
+    config = get_preset("smoke").resolved()
+    envs = [make_env(config, synthetic_faces) for _ in range(2)]
+    try:
+        saved, loaded = (make_model(config, env) for env in envs)
+        assert saved.target_cache
+        rng = np.random.default_rng(0)
+        saved._tq.copy_(torch.from_numpy(rng.standard_normal(saved._tq.shape, dtype=np.float32)))
+        saved._tq_valid[:] = rng.random(saved._tq_valid.shape) < 0.5
+        ckpt = save_checkpoint(saved, tmp_path, config.to_dict())
+        load_checkpoint(loaded, ckpt)
+        assert np.array_equal(loaded._tq.numpy(), saved._tq.numpy())
+        assert np.array_equal(loaded._tq_valid, saved._tq_valid) and loaded._tq_valid.any()
+
+        with np.load(ckpt / "replay.npz") as data:
+            arrays = {k: data[k] for k in data.files}
+        arrays["target_q"] = arrays["target_q"][:10]
+        np.savez(ckpt / "replay.npz", **arrays)
+        with pytest.raises(CheckpointError, match=f"{ckpt / 'replay.npz'}: target_q is \\(10, 5\\)"):
+            load_checkpoint(loaded, ckpt)
+    finally:
+        for env in envs:
+            env.close()
+

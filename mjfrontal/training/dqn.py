@@ -249,7 +249,13 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
         model = make_model(config, env)
         start_step = None
         if resume:
-            start_step = load_checkpoint(model, ckpt)["num_timesteps"]
+            state = load_checkpoint(model, ckpt)
+            start_step = state["num_timesteps"]
+            if state["config"]["total_steps"] != config.total_steps:
+                # written by a run with another --total-steps (e.g. stopped there): SB3's schedule, a function
+                # of the fraction of the total done, rounds differently; take this run's, as if never stopped
+                model._update_current_progress_remaining(start_step, config.total_steps)
+                model.exploration_rate = model.exploration_schedule(model._current_progress_remaining)
         run = Run(config, faces, out_dir, start_step, progress)
         try:
             remaining = max(config.total_steps - model.num_timesteps, 0)
