@@ -104,6 +104,19 @@ def _with_stay(agents: list) -> list:
     return stays + agents
 
 
+def _dataset_report(faces, splits: list[str], train_persons: int | None) -> dict:
+    """What the numbers were measured on: the persons and series, and the series of each split used."""
+    from .data.grid import SERIES_PER_PERSON
+
+    by_person = [s for s in ("train", "test") if s in splits]
+    series = faces.splits(train_persons) if by_person else {}
+    return {"source": faces.source, "persons": faces.n_persons, "series": faces.n_series,
+            "series_per_person": SERIES_PER_PERSON,
+            "train_persons": len(series["train"]) // SERIES_PER_PERSON if by_person else None,
+            "train_persons_given": train_persons is not None,
+            "splits": {s: list(series[s]) if s in series else list(range(faces.n_series)) for s in splits}}
+
+
 def _evaluate(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
@@ -116,6 +129,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     if args.baselines:
         agents = _with_stay(agents)
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
+    dataset = _dataset_report(faces, args.split, args.train_persons)  # refuses a set with no paper split first
     results = []
     for agent in agents:
         results += evaluate(agent, splits=tuple(args.split), episodes=args.episodes, seed=args.seed,
@@ -126,7 +140,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     report = {"mjfrontal": __version__, "protocol": {"episodes": args.episodes, "steps": args.steps,
                                                     "seed": args.seed, "backend": args.backend,
                                                     "data": faces.source, **_task_kwargs(args)},
-              "results": as_dicts(results)}
+              "dataset": dataset, "results": as_dicts(results)}
     out = Path(args.json)
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = out.with_name(out.name + ".tmp")
@@ -233,7 +247,9 @@ def build_parser() -> argparse.ArgumentParser:
     ev.add_argument("--no-baselines", dest="baselines", action="store_false",
                     help="leave out the Stay rows printed for reference")
     ev.add_argument("--split", nargs="+", choices=("train", "test", "all"), default=["train", "test"])
-    ev.add_argument("--train-persons", type=count, default=None, help="persons in the train split (default 10 of 15)")
+    ev.add_argument("--train-persons", type=count, default=None,
+                    help="persons in the train split (default: the paper's 10 of 15; a data set of another size "
+                         "needs it)")
     ev.add_argument("--episodes", type=count, default=500)
     ev.add_argument("--steps", type=count, default=20, help="actions per episode")
     ev.add_argument("--seed", type=seed, default=12345)

@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import GRID_POSE_INDEX, POSE_INDEX, person_of, split_series
+from .grid import GRID_POSE_INDEX, POSE_INDEX, SERIES_PER_PERSON, person_of, split_series
 
 
 @dataclass(frozen=True)
@@ -48,7 +48,12 @@ class FaceSet:
         return self.views[series, self._pose(tilt, pan)]
 
     def splits(self, train_persons: int | None = None) -> dict[str, tuple[int, ...]]:
-        return split_series(self.n_persons, train_persons)
+        """The train/test series by person (:func:`~mjfrontal.data.grid.split_series`): the paper's split
+        for the HPID's 15 persons, else the one ``train_persons`` names."""
+        if self.n_series % SERIES_PER_PERSON:
+            raise ValueError(f"{self.source} holds {self.n_series} series, not {SERIES_PER_PERSON} per person: "
+                             "it has no split by person (use split 'all' or explicit series)")
+        return split_series(self.n_persons, train_persons, source=self.source)
 
     def _pose(self, tilt: int, pan: int) -> int:
         try:

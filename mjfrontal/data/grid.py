@@ -7,6 +7,7 @@ poses of the inner grid.
 from __future__ import annotations
 
 import math
+import numbers
 
 TILTS: tuple[int, ...] = (-60, -30, -15, 0, 15, 30, 60)
 PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
@@ -41,17 +42,27 @@ def person_of(series: int) -> int:
     return series // SERIES_PER_PERSON + 1
 
 
-def split_series(n_persons: int, train_persons: int | None = None) -> dict[str, tuple[int, ...]]:
+PAPER_PERSONS = 15  # the HPID's persons, split 10 train / 5 test by the paper
+
+
+def split_series(n_persons: int, train_persons: int | None = None, source: str = "the face set"
+                 ) -> dict[str, tuple[int, ...]]:
     """Train/test split by person, as in the paper: the first persons train, the rest test.
 
     With the 15 persons of HPID the default is persons 1-10 (series 0..19) for train and 11-15 (series 20..29)
-    for test; other sizes keep the same two-thirds ratio.
+    for test. Another number of persons has no paper split: ``train_persons`` must then be given, so that a
+    folder missing a person does not quietly test on other persons than the paper's.
     """
     if n_persons < 2:
-        raise ValueError(f"a train/test split needs at least 2 persons, got {n_persons}")
+        raise ValueError(f"a train/test split needs at least 2 persons, got {n_persons} in {source}")
     if train_persons is None:
+        if n_persons != PAPER_PERSONS:
+            raise ValueError(f"{source} holds {n_persons} persons, not the paper's {PAPER_PERSONS} (x "
+                             f"{SERIES_PER_PERSON} series), so it has no paper train/test split: name one with "
+                             f"train_persons (--train-persons N, N in 1..{n_persons - 1}), or use split 'all'")
         train_persons = math.ceil(2 * n_persons / 3)
-    if not 1 <= train_persons < n_persons:
-        raise ValueError(f"train_persons must be in [1, {n_persons - 1}], got {train_persons}")
-    cut = SERIES_PER_PERSON * train_persons
+    if isinstance(train_persons, bool) or not isinstance(train_persons, numbers.Integral) \
+            or not 1 <= train_persons < n_persons:
+        raise ValueError(f"train_persons must be an int in [1, {n_persons - 1}], got {train_persons!r}")
+    cut = SERIES_PER_PERSON * int(train_persons)
     return {"train": tuple(range(cut)), "test": tuple(range(cut, SERIES_PER_PERSON * n_persons))}

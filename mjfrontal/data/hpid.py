@@ -128,14 +128,27 @@ def crop_face(image_bgr: np.ndarray, box: tuple[int, int, int, int], where: Path
     return cv2.resize(patch, (CROP_SIZE, CROP_SIZE))
 
 
+def read_jpeg(path: Path) -> np.ndarray:
+    """The BGR image of a complete JPEG file. OpenCV decodes a truncated JPEG without an error (the rows it
+    lacks come out grey), so the file must also run from the start-of-image marker to the end-of-image
+    marker (FF D8 ... FF D9; NUL padding after it is allowed)."""
+    data = path.read_bytes()
+    if data[:2] != b"\xff\xd8":
+        raise HPIDError(f"{path}: not a decodable JPEG image (it does not start with the JPEG marker FF D8)")
+    if data.rstrip(b"\0")[-2:] != b"\xff\xd9":
+        raise HPIDError(f"{path}: truncated JPEG ({len(data)} bytes, no end-of-image marker FF D9 at the end)")
+    image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
+    if image is None:
+        raise HPIDError(f"{path}: not a decodable JPEG image")
+    return image
+
+
 def _decode(files: list[list[Path]], progress: bool) -> tuple[np.ndarray, np.ndarray]:
     crops = np.empty((len(files), len(POSES), CROP_SIZE, CROP_SIZE, 3), np.uint8)
     views = np.empty((len(files), len(POSES), VIEW_SIZE, VIEW_SIZE, 3), np.uint8)
     jobs = [(s, i, path) for s, paths in enumerate(files) for i, path in enumerate(paths)]
     for s, i, path in tqdm(jobs, desc="decoding HPID", unit="img", disable=not progress):
-        image = cv2.imread(str(path), cv2.IMREAD_COLOR)
-        if image is None:
-            raise HPIDError(f"{path}: not a decodable JPEG image")
+        image = read_jpeg(path)
         crop = crop_face(image, read_box(path.with_suffix(".txt")), where=path)
         crops[s, i] = cv2.cvtColor(crop, cv2.COLOR_BGR2RGB)
         views[s, i] = cv2.cvtColor(cv2.resize(image, (VIEW_SIZE, VIEW_SIZE)), cv2.COLOR_BGR2RGB)
