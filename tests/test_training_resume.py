@@ -7,6 +7,7 @@ heads, with fewer steps and evaluation episodes so that it stays short.
 import csv
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -19,7 +20,7 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file
 
-from mjfrontal.training import get_preset, list_checkpoints
+from mjfrontal.training import get_preset, list_checkpoints, train_dqn
 from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -34,7 +35,7 @@ RUNS = {
     "smoke": (["--total-steps", "600"], [("kill", 200), ("stop", 400)]),
     # the default preset's buffer (10,000 entries, 250 MB a checkpoint) and first update at step 1,001: few
     # checkpoints, the kill after learning has started
-    "default": (["--total-steps", "1200", "--eval-every", "550", "--eval-episodes", "3"],
+    "default": (["--total-steps", "1300", "--eval-every", "550", "--eval-episodes", "3"],
                 [("stop", 550), ("kill", 1100)]),
     "paper": (["--total-steps", "1000", "--eval-every", "300", "--eval-episodes", "3"], [("kill", 600), ("stop", 900)]),
 }
@@ -191,3 +192,11 @@ def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
         for env in envs:
             env.close()
 
+
+
+def test_a_checkpoint_inside_an_episode_warns(synthetic_faces, tmp_path):
+    config = get_preset("smoke", total_steps=75, eval_every=75, eval_episodes=2)  # episodes are 50 steps
+    train_dqn(config, synthetic_faces, tmp_path, progress=False)
+    with pytest.warns(UserWarning, match=re.escape(f"{tmp_path / 'checkpoints' / 'step_0000075'}: step 75 is inside")):
+        summary = train_dqn(config.replace(total_steps=100), synthetic_faces, tmp_path, resume=True, progress=False)
+    assert summary["steps"] == 100

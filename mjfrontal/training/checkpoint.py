@@ -14,6 +14,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -157,11 +158,9 @@ def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
 
 def _restore_cache(model, arrays: dict, path: Path) -> None:
     for name, attr in CACHE_ARRAYS.items():
-        if not hasattr(model, attr):
-            continue
+        if not hasattr(model, attr) or name not in arrays:  # (a checkpoint from before the cache was saved:
+            continue                                        # it starts empty, recomputed, not to the bit)
         mine = _as_numpy(getattr(model, attr))
-        if name not in arrays:  # a checkpoint from before the cache was saved: it starts empty (not exact)
-            continue
         if arrays[name].shape != mine.shape or arrays[name].dtype != mine.dtype:
             raise CheckpointError(f"{path}: {name} is {arrays[name].shape} {arrays[name].dtype}, the model's "
                                   f"cache is {mine.shape} {mine.dtype}")
@@ -223,6 +222,10 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     vec = model.get_env()
     if state["env_start"] is not None:
         vec.set_options(state["env_start"])
+    else:
+        warnings.warn(f"{path}: step {state['num_timesteps']} is inside an episode; the resumed run starts a new "
+                      "one, so it will not repeat the uninterrupted run bit for bit (checkpoints fall on episode "
+                      "boundaries when --eval-every is a multiple of the episode length)", stacklevel=2)
     model._last_obs = vec.reset()  # uses (and spends) the seed the model set; the RNG states come after
     model._last_episode_starts = np.ones((vec.num_envs,), dtype=bool)
 
