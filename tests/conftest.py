@@ -76,9 +76,11 @@ def billboard_faces(synthetic_faces):
 def synthetic_hpid(synthetic_faces, cache_dir) -> Path:
     """The HPID-layout folder (Person01..Person15, .jpg + .txt) that ``synthetic_faces`` was read from; read by
     ``load_hpid`` or ``--hpid`` it gives ``billboard_faces``."""
-    folders = sorted(cache_dir.glob("synthetic-v*"))
-    assert len(folders) == 1 and (folders[0] / "Person15").is_dir(), folders
-    return folders[0]
+    from mjfrontal.data.synthetic.dataset import PERSONS, SEED, VERSION
+
+    folder = cache_dir / f"synthetic-v{VERSION}-p{PERSONS}-s{SEED}"  # load_synthetic's folder for the default
+    assert (folder / f"Person{PERSONS:02d}").is_dir(), f"no procedural-heads export at {folder}"
+    return folder
 
 
 @pytest.fixture(scope="session")
