@@ -1,0 +1,79 @@
+"""Sim-to-real tools: the studio's capture (label-to-rotation gains, face box, randomised sessions) and the
+image-space randomisation of a FaceSet, each deterministic per seed."""
+import numpy as np
+import pytest
+
+from mjfrontal.data.randomize import randomize_crops, randomized_faces
+from mjfrontal.data.synthetic import Studio, series_variant, subject
+from mjfrontal.data.synthetic.capture import Capture
+
+HEAD = series_variant(subject(7), 1)
+
+
+def test_default_capture_is_the_geometric_studio():
+    with Studio(HEAD) as plain, Studio(HEAD, capture=Capture()) as explicit:
+        for pose in [(0, 0), (30, -45), (-60, 90)]:
+            a, box_a = plain.render(*pose)
+            b, box_b = explicit.render(*pose)
+            assert np.array_equal(a, b) and box_a == box_b
+
+
+def test_gains_map_a_label_to_a_smaller_rotation():
+    """A label at gain g is photographed as the geometric pose g * label."""
+    cap = Capture(tilt_gain=0.5, pan_gain=0.8)
+    with Studio(HEAD, capture=cap) as calibrated, Studio(HEAD) as geometric:
+        for tilt, pan in [(60, 0), (-30, 45), (15, -90)]:
+            a, box_a = calibrated.render(tilt, pan)
+            b, box_b = geometric.render(0.5 * tilt, 0.8 * pan)
+            assert np.array_equal(a, b) and box_a == box_b
+
+
+def test_box_scale_scales_the_face_box_about_its_centre():
+    with Studio(HEAD) as plain, Studio(HEAD, capture=Capture(box_scale=0.8)) as tight:
+        for pose in [(0, 0), (30, 45), (-30, -90)]:
+            x, y, w, h = plain.face_box(*pose)
+            xs, ys, ws, hs = tight.face_box(*pose)
+            assert (xs, ys) == (x, y)
+            assert abs(ws - 0.8 * w) <= 1.0 and abs(hs - 0.8 * h) <= 1.0
+
+
+def test_randomised_sessions_repeat_per_seed_and_differ_across_seeds():
+    cap = Capture(randomize=True)
+    with Studio(HEAD, capture=cap, session_seed=[0, 1, 1]) as a, \
+            Studio(HEAD, capture=cap, session_seed=[0, 1, 1]) as b, \
+            Studio(HEAD, capture=cap, session_seed=[0, 1, 2]) as c, Studio(HEAD) as plain:
+        fa, box = a.render(15, 30)
+        fb, _ = b.render(15, 30)
+        fc, _ = c.render(15, 30)
+        fp, box_p = plain.render(15, 30)
+    assert np.array_equal(fa, fb)
+    assert np.abs(fa.astype(int) - fc).mean() > 2.0  # another session: other lamps and wall
+    assert np.abs(fa.astype(int) - fp).mean() > 2.0
+    assert box == box_p  # the randomised session moves no geometry
+
+
+def test_a_randomised_capture_needs_a_session_seed():
+    with pytest.raises(ValueError, match="session_seed"):
+        Studio(HEAD, capture=Capture(randomize=True))
+    with pytest.raises(ValueError, match="tilt_gain"):
+        Capture(tilt_gain=0.0)
+
+
+def test_image_randomisation_is_deterministic_per_seed(synthetic_faces):
+    crops = np.asarray(synthetic_faces.crops[:2, :20])
+    a, b, c = randomize_crops(crops, seed=3), randomize_crops(crops, seed=3), randomize_crops(crops, seed=4)
+    assert a.shape == crops.shape and a.dtype == np.uint8
+    assert np.array_equal(a, b)
+    assert not np.array_equal(a, c)
+    assert np.abs(a.astype(int) - crops).mean() > 3.0
+
+
+def test_randomized_faces_orders_copies_after_the_originals(synthetic_faces):
+    faces = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1)
+    assert faces.n_series == 6
+    assert np.array_equal(faces.crops[0], synthetic_faces.crops[0])
+    assert np.array_equal(faces.crops[1], synthetic_faces.crops[5])
+    again = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1)
+    assert np.array_equal(faces.crops, again.crops)
+    with pytest.raises(ValueError, match="sessions"):
+        randomized_faces(synthetic_faces, (0,), sessions=0)
