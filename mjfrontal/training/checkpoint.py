@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from safetensors import SafetensorError
-from safetensors.torch import load_file, save_file
+from safetensors.torch import save_file
+
+from ..agents.weights import check_finite, load_tensors
 
 VERSION = 1
 FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
@@ -150,10 +151,21 @@ def read_state(path: str | os.PathLike) -> dict:
 
 
 def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
-    try:
-        return load_file(str(path))
-    except (SafetensorError, OSError) as exc:
-        raise CheckpointError(f"{path}: corrupted safetensors file ({exc})") from exc
+    """Every tensor of a checkpoint's safetensors file, all finite: a NaN weight or optimizer state would
+    make every later update NaN, and the resumed run would go on unnoticed."""
+    return load_tensors(path, CheckpointError)
+
+
+def _check_replay(arrays: dict, path: Path) -> None:
+    """Refuse the replay.npz values a resumed run would learn from that no run can have written: a non-finite
+    reward, done or timeout, or a non-finite value in a valid entry of the target cache. An invalid entry
+    keeps whatever Q_target(s') it held (zeros, or a value of an older target network) and is computed again
+    before it is read, so its value is not checked."""
+    check_finite({name: arrays[name] for name in BUFFER_ARRAYS if name in arrays}, path, CheckpointError)
+    q, valid = arrays.get("target_q"), arrays.get("target_q_valid")
+    # (a mask that does not fit the cache is named by _restore_cache)
+    if q is not None and valid is not None and valid.dtype == bool and valid.shape == q.shape[:1]:
+        check_finite({"target_q[target_q_valid]": q[valid]}, path, CheckpointError)
 
 
 def _restore_cache(model, arrays: dict, path: Path) -> None:
@@ -198,6 +210,7 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
             arrays = {name: data[name] for name in data.files}
     except (ValueError, OSError, EOFError) as exc:
         raise CheckpointError(f"{path / 'replay.npz'}: unreadable ({exc})") from exc
+    _check_replay(arrays, path / "replay.npz")
     buffer = model.replay_buffer
     for name in BUFFER_ARRAYS:
         mine = getattr(buffer, name)
