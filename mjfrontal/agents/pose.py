@@ -12,6 +12,7 @@ from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS, FaceSet
 from ..envs.base import check_target
+from ..fields import AT_LEAST_1, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .network import TableINet
 from .weights import load_table_i, save_table_i
 
@@ -25,6 +26,11 @@ def preprocess(obs_rgb: torch.Tensor) -> torch.Tensor:
     return obs_rgb.permute(0, 3, 1, 2).to(torch.float32) / 255.0 - 0.5
 
 
+# The range of each number field; every one is also checked finite, of its type (mjfrontal.fields).
+POSE_NUMBER_RULES = {"epochs": AT_LEAST_1, "batch_size": AT_LEAST_1, "lr": POSITIVE, "weight_decay": NON_NEGATIVE,
+                     "shift": NON_NEGATIVE, "brightness": UNIT, "seed": SEED}
+
+
 @dataclass(frozen=True)
 class PoseConfig:
     epochs: int = 40
@@ -35,6 +41,13 @@ class PoseConfig:
     brightness: float = 0.2  # random gain in [1 - b, 1 + b]
     flip: bool = True       # mirror images with the pan negated
     seed: int = 0
+
+    def __post_init__(self):
+        bad = number_faults(self, POSE_NUMBER_RULES)
+        if not isinstance(self.flip, bool):
+            bad.append(f"flip={self.flip!r} (expected True or False)")
+        if bad:
+            raise ValueError("invalid pose regressor config: " + ", ".join(bad))
 
 
 def _grid_samples(faces: FaceSet, series: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:

@@ -17,6 +17,20 @@ from ..agents.fused import native as native_update
 from ..envs.backends import BACKENDS
 from ..envs.base import check_target
 from ..envs.reward import VARIANTS
+from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
+
+
+# The range of each number field (every one is also checked finite, of its type: see mjfrontal.fields).
+NUMBER_RULES = {
+    **dict.fromkeys(("total_steps", "max_episode_steps", "buffer_size", "batch_size", "train_freq",
+                     "target_update_interval", "exploration_steps", "eval_every", "eval_episodes", "eval_steps",
+                     "keep_checkpoints", "torch_threads"), AT_LEAST_1),
+    **dict.fromkeys(("learning_starts", "gradient_steps", "rmsprop_eps", "rmsprop_momentum"), NON_NEGATIVE),
+    **dict.fromkeys(("huber_delta", "learning_rate"), POSITIVE),
+    "max_grad_norm": ("> 0, or None for no clipping", POSITIVE[1]),
+    **dict.fromkeys(("rmsprop_alpha", "bn_momentum", "exploration_initial_eps", "exploration_final_eps"), UNIT),
+    "gamma": DISCOUNT, "seed": SEED, "eval_seed": SEED,
+}
 
 
 @dataclass(frozen=True)
@@ -86,20 +100,11 @@ class DQNConfig:
             object.__setattr__(self, "shot", check_target(self.shot, "shot"))
         except (TypeError, ValueError) as exc:
             bad.append(str(exc))
-        positive = ("total_steps", "max_episode_steps", "buffer_size", "batch_size", "train_freq",
-                    "target_update_interval", "exploration_steps", "eval_every", "eval_episodes", "eval_steps",
-                    "keep_checkpoints")
-        bad += [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
-        if self.learning_starts < 0 or self.gradient_steps < 0:
-            bad.append("learning_starts and gradient_steps must be >= 0")
-        if not 0 < self.gamma <= 1 or self.learning_rate <= 0:
-            bad.append(f"gamma={self.gamma}, learning_rate={self.learning_rate}")
+        bad += number_faults(self, NUMBER_RULES)
         if self.backend not in BACKENDS:
             bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
         if self.reward not in VARIANTS:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
-        if self.torch_threads is not None and self.torch_threads < 1:
-            bad.append(f"torch_threads={self.torch_threads}")
         if bad:
             raise ValueError("invalid DQN config: " + ", ".join(bad))
 

@@ -28,16 +28,16 @@ from stable_baselines3 import PPO
 from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
-from safetensors.torch import load_file
 from tqdm.auto import tqdm
 
 from ..agents.dqn import TableIExtractor
 from ..agents.pose import FORMAT as POSE_FORMAT
 from ..agents.rates import FORMAT as RATES_FORMAT, RateAgent, save_rate_net, to_rate_net
-from ..agents.weights import WeightsError, read_metadata
+from ..agents.weights import WeightsError, load_tensors, read_metadata
 from ..envs.backends import BACKENDS
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..evaluation.protocol import evaluate
+from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .logs import CsvTable
 from .weights import FORMAT as QNET_FORMAT
@@ -45,6 +45,17 @@ from .weights import FORMAT as QNET_FORMAT
 TRUNK_FORMATS = (QNET_FORMAT, POSE_FORMAT, RATES_FORMAT)
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
                "test_reward", "test_tilt", "test_pan", "test_sign_changes", "test_reversals")
+
+
+# The range of each number field; every one is also checked finite, of its type (mjfrontal.fields).
+# ent_coef and log_std_init may be of either sign.
+PPO_NUMBER_RULES = {
+    **dict.fromkeys(("total_steps", "n_envs", "n_steps", "batch_size", "n_epochs", "max_episode_steps",
+                     "eval_every", "eval_episodes", "eval_steps", "torch_threads"), AT_LEAST_1),
+    **dict.fromkeys(("learning_rate", "clip_range", "max_grad_norm"), POSITIVE),
+    **dict.fromkeys(("vf_coef", "head_speed"), NON_NEGATIVE),
+    "gamma": DISCOUNT, "gae_lambda": UNIT, "seed": SEED, "eval_seed": SEED,
+}
 
 
 @dataclass(frozen=True)
@@ -80,13 +91,9 @@ class PPOConfig:
     bf16: bool | None = None  # None: where the CPU has native bf16
 
     def __post_init__(self):
-        positive = ("total_steps", "n_envs", "n_steps", "batch_size", "n_epochs", "max_episode_steps",
-                    "eval_every", "eval_episodes", "eval_steps", "torch_threads")
-        bad = [f"{name}={getattr(self, name)}" for name in positive if getattr(self, name) < 1]
+        bad = number_faults(self, PPO_NUMBER_RULES)
         if self.backend not in BACKENDS:
             bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
-        if not 0 < self.gamma <= 1 or self.learning_rate <= 0:
-            bad.append(f"gamma={self.gamma}, learning_rate={self.learning_rate}")
         if bad:
             raise ValueError("invalid PPO config: " + ", ".join(bad))
 
@@ -128,12 +135,17 @@ def make_ppo(config: PPOConfig, env) -> PPO:
     return model
 
 
-def load_trunk(extractor: TableIExtractor, path: str | os.PathLike) -> None:
-    """Copy the convolutions and hidden dense layers of a trained Table I network file into ``extractor``."""
+def trunk_tensors(path: str | os.PathLike) -> dict[str, torch.Tensor]:
+    """The tensors of a trained Table I network file to start a trunk from: one of TRUNK_FORMATS, all finite."""
     fmt = read_metadata(path).get("format")
     if fmt not in TRUNK_FORMATS:
         raise WeightsError(f"{path}: cannot start a trunk from format {fmt!r} (expected one of {TRUNK_FORMATS})")
-    state = load_file(str(path))
+    return load_tensors(path)
+
+
+def load_trunk(extractor: TableIExtractor, path: str | os.PathLike) -> None:
+    """Copy the convolutions and hidden dense layers of a trained Table I network file into ``extractor``."""
+    state = trunk_tensors(path)
     extractor.features.load_state_dict({k[len("features."):]: v for k, v in state.items() if k.startswith("features.")})
     extractor.hidden.load_state_dict({k[len("head."):]: v for k, v in state.items()
                                       if k.startswith(("head.0.", "head.2."))})
@@ -220,6 +232,8 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
     out = Path(out_dir)
     if (out / "config.json").exists():
         raise FileExistsError(f"{out} already holds a run: choose another folder")
+    if config.init_from:
+        trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     started = time.perf_counter()
