@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..extras import require
 from .config import get_preset
 from .logs import TABLE3_FIELDS
 
@@ -54,12 +55,10 @@ def run_sweep(presets: list[str], seeds: list[int], out_dir: str | os.PathLike, 
     ``address``: a Ray cluster ("ray://host:10001" or "auto"); None starts a local Ray on this machine's CPUs.
     ``overrides``: DQNConfig fields set in every trial (e.g. total_steps, eval_episodes, backend).
     Returns {"rows": every Table III row with preset and seed, "summary": the markdown of summary.md}.
+    Without Ray Tune installed: :class:`~mjfrontal.extras.MissingExtraError`, naming the sweep extra.
     """
-    try:
-        import ray
-        from ray import tune
-    except ImportError as exc:
-        raise RuntimeError("the sweep needs Ray Tune: pip install 'mjfrontal[sweep]'") from exc
+    ray = require("ray", "sweep", "the sweep")
+    tune = require("ray.tune", "sweep", "the sweep")
     if not presets or not seeds:
         raise ValueError(f"a sweep needs at least one preset and one seed, got presets={presets}, seeds={seeds}")
     overrides = dict(overrides or {})
