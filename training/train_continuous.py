@@ -10,6 +10,7 @@ and keeps the best checkpoint on the train split; ``mjfrontal evaluate --agent R
 import argparse
 import sys
 
+from mjfrontal.cli import count, non_negative, seed
 from mjfrontal.data import load_faces
 from mjfrontal.training.ppo import PPO_PRESETS, train_ppo
 
@@ -17,15 +18,15 @@ from mjfrontal.training.ppo import PPO_PRESETS, train_ppo
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", choices=sorted(PPO_PRESETS), default="default")
-    parser.add_argument("--total-steps", type=int, metavar="N")
-    parser.add_argument("--eval-every", type=int, metavar="N")
-    parser.add_argument("--eval-episodes", type=int, metavar="N")
+    parser.add_argument("--total-steps", type=count, metavar="N")
+    parser.add_argument("--eval-every", type=count, metavar="N")
+    parser.add_argument("--eval-episodes", type=count, metavar="N")
     parser.add_argument("--backend", choices=("mujoco", "lookup"))
     parser.add_argument("--head-motion", choices=("turn", "random_walk"), help="train on a moving subject")
-    parser.add_argument("--head-speed", type=float, metavar="DEG", help="degrees per step of the head's motion")
+    parser.add_argument("--head-speed", type=non_negative, metavar="DEG", help="degrees per step of the head's motion")
     parser.add_argument("--init-from", metavar="PATH.safetensors",
                         help="start the trunk from a Table I network we trained (e.g. the shipped DQN)")
-    parser.add_argument("--seed", type=int)
+    parser.add_argument("--seed", type=seed)
     parser.add_argument("--dataset", choices=("hpid", "synthetic"))
     parser.add_argument("--hpid", metavar="PATH", help="the HPID folder; default $MJFRONTAL_HPID")
     parser.add_argument("--cache-dir", metavar="PATH")

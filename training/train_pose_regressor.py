@@ -12,8 +12,14 @@ from dataclasses import asdict, fields
 import torch
 
 from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, pose_errors, save_pose_net, train_pose_regressor
+from mjfrontal.cli import count, non_negative, seed
 from mjfrontal.data import load_faces
 from mjfrontal.evaluation import as_dicts, evaluate, markdown_table
+
+
+# argparse types of PoseConfig's fields where the CLI has one (a bad value is named with its flag)
+FIELD_TYPES = {"epochs": count, "batch_size": count, "seed": seed, "weight_decay": non_negative,
+               "brightness": non_negative}
 
 
 def main(argv=None) -> int:
@@ -24,13 +30,21 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default="runs/pose_regressor.safetensors")
     parser.add_argument("--backend", choices=("mujoco", "lookup"), default="lookup",
                         help="backend of the protocol run (default lookup: the images the regressor was fit on)")
-    parser.add_argument("--episodes", type=int, default=500)
-    for f in fields(PoseConfig):
-        parser.add_argument(f"--{f.name.replace('_', '-')}", type=type(f.default), default=f.default)
+    parser.add_argument("--episodes", type=count, default=500)
+    for f in fields(PoseConfig):  # PoseConfig checks every value's range too
+        flag = f"--{f.name.replace('_', '-')}"
+        if isinstance(f.default, bool):
+            parser.add_argument(flag, action=argparse.BooleanOptionalAction, default=f.default)
+        else:
+            parser.add_argument(flag, type=FIELD_TYPES.get(f.name, type(f.default)), default=f.default)
     args = parser.parse_args(argv)
     torch.set_num_threads(2)
-    cfg = PoseConfig(**{f.name: getattr(args, f.name) for f in fields(PoseConfig)})
-    faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+    try:
+        cfg = PoseConfig(**{f.name: getattr(args, f.name) for f in fields(PoseConfig)})
+        faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+        return 2
     splits = faces.splits()
     net = train_pose_regressor(faces, splits["train"], cfg)
     tilt, pan = pose_errors(net, faces, splits["test"])
