@@ -7,6 +7,9 @@ frame: its mesh (which grid cell) and material (which series) are picked from th
 head frame, it is turned to face the camera, and with ``auto_zoom`` the field of view follows the distance
 so that the billboard exactly fills the frame.
 
+Live heads: the head of each series is drawn from its own render model (``Scene.live_heads``), made on its
+first frame with its own renderers; each frame copies the flown state into it first (:meth:`FaceRenderer._live`).
+
 Which OpenGL backend is used is MuJoCo's choice from $MUJOCO_GL (egl, osmesa, glfw), read when mujoco is
 first imported; mjfrontal.sim defaults it to egl.
 """
@@ -77,18 +80,17 @@ class FaceRenderer:
         if m.vis.global_.offwidth != size or m.vis.global_.offheight != size:
             raise ValueError("the scene's offscreen buffer must be the observation size (build it with the same "
                              "SimParams)")
-        self._obs = _renderer(m, size)
-        self._view = None  # made on the first view(): it needs its own, larger, buffer
         self._obs_opt = _options({_OBS_GROUP})
         self._view_opt = _options({0, 1, 2})
         self._gimbal = _fixed_camera(scene.gimbal_cam)
         self._third = _fixed_camera(scene.third_person_cam)
-        self._half = 0.5 * (params.face_size if scene.live_geoms is None else params.live_frame)
+        self._half = 0.5 * (params.face_size if scene.live_heads is None else params.live_frame)
         self._mesh_rot = tuple(scene.billboard_rot.ravel().tolist())
         self._mesh_off = tuple(scene.billboard_off.tolist())
-        self._alpha = scene.model.geom_rgba[:, 3].copy()
-        if scene.live_geoms is not None:
-            self._obs.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1  # the plain wall behind the live head
+        # what is drawn: the scene's own model (billboard), else one target per live series, made on first use
+        self._billboard = None if scene.live_heads is not None else _Target(m, None, _renderer(m, size))
+        self._live_targets: dict[int, _Target] = {}
+        self._open = True
         self.series = 0
         self.cell = (0, 0)
         _OPEN.add(self)
@@ -99,14 +101,28 @@ class FaceRenderer:
 
     @series.setter
     def series(self, series: int) -> None:
-        """Show this series: its atlas on the billboard, or (live heads) its head, the others hidden."""
+        """Show this series: its atlas on the billboard, or (live heads) its head."""
         self._series = series
-        live = self.scene.live_geoms
-        if live is not None:
-            alpha = self.scene.model.geom_rgba[:, 3]
-            alpha[live[0].start:live[-1].stop] = 0.0
-            alpha[live[series].start:live[series].stop] = self._alpha[live[series].start:live[series].stop]
-            alpha[self.scene.billboard_geom] = 0.0
+
+    def _target(self, data: mujoco.MjData) -> tuple[_Target, mujoco.MjData]:
+        """What to draw now and the data to draw it at: the scene's model at ``data`` (billboard); the current
+        series' render model at ``data``'s state, copied into its own data (live)."""
+        if self._billboard is not None:
+            return self._billboard, data
+        t = self._live_targets.get(self.series)
+        if t is None:
+            model = self.scene.live_heads.model(self.series)
+            t = self._live_targets[self.series] = _Target(model, mujoco.MjData(model),
+                                                          _renderer(model, self.params.obs_size))
+            t.obs.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = 1  # the plain wall behind the live head
+        m, rm, rd = self.scene.model, t.model, t.data
+        head, cam = self.scene.head_body, self.scene.gimbal_cam
+        rd.qpos[:] = data.qpos
+        rm.body_quat[head] = m.body_quat[head]
+        rm.cam_fovy[cam] = m.cam_fovy[cam]
+        mujoco.mj_kinematics(rm, rd)
+        mujoco.mj_camlight(rm, rd)
+        return t, rd
 
     def frame_billboard(self, data: mujoco.MjData) -> None:
         """Point the billboard at the drone camera and show the face of the nearest grid pose.
@@ -144,34 +160,36 @@ class FaceRenderer:
 
     def observation(self, data: mujoco.MjData, out: np.ndarray | None = None) -> np.ndarray:
         """The gimbal camera's (obs_size, obs_size, 3) uint8 RGB frame."""
-        if self._obs is None:
+        if not self._open:
             raise RuntimeError("the renderer is closed")
         self.frame_billboard(data)
-        return self._render_face(self._obs, data, out)
+        target, data = self._target(data)
+        return self._render_face(target.obs, data, out)
 
     def _render_face(self, renderer: mujoco.Renderer, data, out=None) -> np.ndarray:
         renderer.update_scene(data, self._gimbal, self._obs_opt)
         # update_scene adds the model's lights back each time: none for the emissive billboard; the live heads
         # keep only the headlight (MuJoCo lists it first), which moves with the camera
-        renderer.scene.nlight = 1 if self.scene.live_geoms is not None else 0
+        renderer.scene.nlight = 1 if self.scene.live_heads is not None else 0
         return renderer.render(out=out)
 
     def view(self, data: mujoco.MjData) -> np.ndarray:
         """(view_size, 2 view_size, 3) uint8: the drone camera (as the observation, larger) beside a lit
         third-person view of the scene."""
-        if self._obs is None:
+        if not self._open:
             raise RuntimeError("the renderer is closed")
-        if self._view is None:
-            self._view = self._make_view_renderer()
-            self._view.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(self.scene.live_geoms is not None)
         self.frame_billboard(data)
-        drone = self._render_face(self._view, data)
-        self._view.update_scene(data, self._third, self._view_opt)
-        third = self._view.render()
+        target, data = self._target(data)
+        if target.view is None:
+            target.view = self._make_view_renderer(target.model)
+            target.view.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = int(self.scene.live_heads is not None)
+        drone = self._render_face(target.view, data)
+        target.view.update_scene(data, self._third, self._view_opt)
+        third = target.view.render()
         return np.concatenate([drone, third], axis=1)
 
-    def _make_view_renderer(self) -> mujoco.Renderer:
-        m, size = self.scene.model, self.params.view_size
+    def _make_view_renderer(self, m: mujoco.MjModel) -> mujoco.Renderer:
+        size = self.params.view_size
         vis = m.vis.global_
         saved = vis.offwidth, vis.offheight
         vis.offwidth = vis.offheight = size  # read when the renderer's context is made; restored at once
@@ -181,8 +199,17 @@ class FaceRenderer:
             vis.offwidth, vis.offheight = saved
 
     def close(self) -> None:
-        for r in (self._obs, self._view):
+        targets = [self._billboard, *self._live_targets.values()]
+        for r in [r for t in targets if t is not None for r in (t.obs, t.view)]:
             if r is not None:
                 r.close()
-        self._obs = self._view = None
+        self._billboard, self._live_targets, self._open = None, {}, False
         _OPEN.discard(self)
+
+
+class _Target:
+    """A model that is drawn, the data it is drawn at (None: the flown data itself), its observation renderer
+    and (made on the first view) its larger view renderer."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None, obs: mujoco.Renderer):
+        self.model, self.data, self.obs, self.view = model, data, obs, None

@@ -8,8 +8,10 @@ is then two integer writes: the billboard geom's material (series) and mesh (cel
 inside a live render context.
 
 Live heads (``heads=``, the procedural heads of ``mjfrontal.data.synthetic``): each series is then a real 3D head
-on the head body, seen at the drone's exact pose. All of them are in the model; the renderer shows the current
-series' geoms and hides the others (a geom with alpha 0 is left out of the scene), and hides the billboard.
+on the head body, seen at the drone's exact pose. The scene's model (the one the drone flies in) holds no head:
+each series' head is compiled, when it is first shown, into a render model of its own (the same scene with that
+head alone, :class:`LiveHeads`), which the renderer draws at the flown model's state. Compiling all 30 heads
+into one model took seconds and made every physics step pay for their ~600 hidden geoms.
 """
 from __future__ import annotations
 
@@ -28,6 +30,7 @@ from .params import SimParams
 TEMPLATE = resources.files("mjfrontal.assets") / "scene.xml"  # a Traversable: a file in a wheel or a checkout
 FACE_PX = 64
 TEMPLATE_MASS = 1.2  # the template's inertia is for this mass; other masses scale it
+ROTORS = ("rotor_fl", "rotor_fr", "rotor_bl", "rotor_br")
 
 
 def check_faces(faces) -> np.ndarray:
@@ -60,7 +63,12 @@ class Scene:
     series_material0: int    # material id of series 0; series s is series_material0 + s
     billboard_rot: np.ndarray  # (3, 3) mesh frame -> billboard frame (MuJoCo re-aligns meshes to their axes)
     billboard_off: np.ndarray  # (3,) mesh frame origin in the billboard frame
-    live_geoms: tuple[range, ...] | None = None  # live heads: geom ids of each series' head
+    live_heads: LiveHeads | None = None  # live heads: each series' render model, compiled on first use
+
+    @property
+    def live_geoms(self) -> LiveHeads | None:
+        """The live heads (None on the billboard): the name callers have tested for live heads by."""
+        return self.live_heads
 
 
 def _atlas(series_faces: np.ndarray) -> np.ndarray:
@@ -95,17 +103,12 @@ def _add_faces(spec: mujoco.MjSpec, faces: np.ndarray, half: float) -> None:
                   material="face_0", contype=0, conaffinity=0, group=1, mass=0.0)
 
 
-def _add_live_heads(spec: mujoco.MjSpec, heads) -> None:
-    from ..data.synthetic import add_head  # the data layer's procedural heads
+def _add_live_view(spec: mujoco.MjSpec, face_centre: list[float]) -> None:
+    """What the live heads are seen with: the camera's target at the face centre, the wall, the drone's lamp."""
     from ..data.synthetic.studio import BACKGROUND
 
-    boxes = []
-    for s, params in enumerate(heads):
-        body = spec.body("head").add_body(name=f"live_{s}")
-        points = add_head(body, spec, params, prefix=f"live{s}_", group=1, neck=False).points
-        boxes.append((points.min(axis=0) + points.max(axis=0)) / 2)
     # The gimbal camera centres the face, as the HPID's face boxes do, not the head's centre.
-    spec.body("head").add_body(name="live_face", pos=np.mean(boxes, axis=0).tolist())
+    spec.body("head").add_body(name="live_face", pos=face_centre)
     spec.camera("gimbal").targetbody = "live_face"
     # The observation sees the head against a plain wall, as in the HPID (a uniform skybox), lit by the
     # drone's own lamp (the headlight moves with the camera, as the HPID's lamps stood by the camera).
@@ -116,19 +119,38 @@ def _add_live_heads(spec: mujoco.MjSpec, heads) -> None:
     light.active, light.ambient, light.diffuse, light.specular = 1, [0.30] * 3, [0.55] * 3, [0.05] * 3
 
 
-def build_scene(faces: np.ndarray, params: SimParams | None = None,
-                template: str | os.PathLike | resources.abc.Traversable = TEMPLATE, heads=None) -> Scene:
-    """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters.
+class LiveHeads:
+    """The render models of the live heads: series ``s`` is the scene (without the face billboard) with head
+    ``s`` alone on the head body, compiled on the first ``model(s)`` and kept.
 
-    ``template``: the MJCF to start from (default the shipped one; it names no other file).
-    ``heads``: one ``HeadParams`` per series to fly around live 3D heads instead of the face billboard.
-    """
-    params = params or SimParams()
-    faces = check_faces(faces)
-    if heads is not None and len(heads) != faces.shape[0]:
-        raise ValueError(f"heads must hold one HeadParams per series ({faces.shape[0]}), got {len(heads)}")
-    if isinstance(template, (str, os.PathLike)):
-        template = Path(template)
+    A render model has the flown model's bodies, camera and lamp, so the flown state (``qpos``, the head's
+    turn, the camera's zoom) copied into it renders exactly as it would in one model holding all the heads."""
+
+    def __init__(self, heads, params: SimParams, template, face_centre: list[float]):
+        self.heads, self._params, self._template, self._centre = tuple(heads), params, template, face_centre
+        self._models: dict[int, mujoco.MjModel] = {}
+
+    def __len__(self) -> int:
+        return len(self.heads)
+
+    def model(self, series: int) -> mujoco.MjModel:
+        if series not in self._models:
+            from ..data.synthetic import add_head  # the data layer's procedural heads
+
+            spec = _spec(self._params, self._template)
+            body = spec.body("head").add_body(name=f"live_{series}")
+            add_head(body, spec, self.heads[series], prefix=f"live{series}_", group=1, neck=False)
+            _add_live_view(spec, self._centre)
+            self._models[series] = spec.compile()
+        return self._models[series]
+
+    def built(self) -> tuple[int, ...]:
+        """The series whose render model has been compiled so far."""
+        return tuple(sorted(self._models))
+
+
+def _spec(params: SimParams, template) -> mujoco.MjSpec:
+    """The template with the parameters applied: drone, rotors, head pose, camera, buffer; no faces."""
     spec = mujoco.MjSpec.from_string(template.read_text())
     spec.option.timestep = params.timestep
     spec.visual.global_.offwidth = params.obs_size
@@ -144,14 +166,34 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None,
     drone.mass = params.mass
     drone.inertia = (np.asarray(drone.inertia) * (params.mass / TEMPLATE_MASS)).tolist()
     hover = params.mass * -float(spec.option.gravity[2]) / 4.0
-    rotors = ("rotor_fl", "rotor_fr", "rotor_bl", "rotor_br")
-    for name in rotors:
+    for name in ROTORS:
         spec.actuator(name).ctrlrange = [0.0, params.thrust_max_ratio * hover]
     spec.camera("gimbal").fovy = params.fovy
+    return spec
 
+
+def build_scene(faces: np.ndarray, params: SimParams | None = None,
+                template: str | os.PathLike | resources.abc.Traversable = TEMPLATE, heads=None) -> Scene:
+    """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters.
+
+    ``template``: the MJCF to start from (default the shipped one; it names no other file).
+    ``heads``: one ``HeadParams`` per series to fly around live 3D heads instead of the face billboard.
+    """
+    params = params or SimParams()
+    faces = check_faces(faces)
+    if heads is not None and len(heads) != faces.shape[0]:
+        raise ValueError(f"heads must hold one HeadParams per series ({faces.shape[0]}), got {len(heads)}")
+    if isinstance(template, (str, os.PathLike)):
+        template = Path(template)
+    spec = _spec(params, template)
     _add_faces(spec, faces, 0.5 * params.face_size)
+    live = None
     if heads is not None:
-        _add_live_heads(spec, heads)
+        from ..data.synthetic.mjcf import face_box_centres
+
+        centre = np.mean(face_box_centres(heads), axis=0).tolist()
+        _add_live_view(spec, centre)
+        live = LiveHeads(heads, params, template, centre)
     model = spec.compile()
     dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "drone")]
     model.dof_damping[dof:dof + 3] = params.linear_drag  # world-frame linear velocity
@@ -176,14 +218,10 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None,
         raise RuntimeError("the face quads compiled to different mesh frames")
     rot = np.zeros(9)
     mujoco.mju_quat2Mat(rot, model.mesh_quat[mesh0])
-    live = None
-    if heads is not None:
-        bodies = [oid(obj.mjOBJ_BODY, f"live_{s}") for s in range(len(heads))]
-        live = tuple(range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]) for b in bodies)
     return Scene(
         model=model, n_series=faces.shape[0], drone_body=oid(obj.mjOBJ_BODY, "drone"),
         head_body=oid(obj.mjOBJ_BODY, "head"), billboard_geom=bb, gimbal_cam=oid(obj.mjOBJ_CAMERA, "gimbal"),
         third_person_cam=oid(obj.mjOBJ_CAMERA, "third_person"),
-        rotor_actuators=tuple(oid(obj.mjOBJ_ACTUATOR, n) for n in rotors), cell_mesh0=mesh0,
+        rotor_actuators=tuple(oid(obj.mjOBJ_ACTUATOR, n) for n in ROTORS), cell_mesh0=mesh0,
         series_material0=mat0, billboard_rot=rot.reshape(3, 3),
-        billboard_off=model.mesh_pos[mesh0].copy(), live_geoms=live)
+        billboard_off=model.mesh_pos[mesh0].copy(), live_heads=live)

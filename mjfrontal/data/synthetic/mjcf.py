@@ -6,6 +6,7 @@ so that a head on a moving body weighs what a head does. A scene that has its ow
 """
 from __future__ import annotations
 
+import hashlib
 from typing import NamedTuple
 
 import mujoco
@@ -53,3 +54,29 @@ def add_head(body: mujoco.MjsBody, spec: mujoco.MjSpec, params: HeadParams, pref
         else:
             geom.pos, geom.quat = list(pr.pos), list(pr.quat)
     return FacePoints(g.face_points, g.face_normals)
+
+
+FACE_BOX_VERSION = 1  # bump when build() moves the face points
+
+
+def face_box_centres(heads, cache_dir=None) -> np.ndarray:
+    """(n, 3) float64: the centre of each head's face box (brow to chin, cheek to cheek) in its head frame.
+
+    Building a head's geometry takes tens of milliseconds, so the centres of a set of heads are kept in the
+    cache (one small checked entry per set, keyed by the heads' parameters) and in this process."""
+    from ..cache import cache_root, load_or_build
+
+    heads = tuple(heads)
+    key = hashlib.sha256(repr((FACE_BOX_VERSION, heads)).encode()).hexdigest()[:20]
+    if key not in _CENTRES:
+        def compute():
+            points = [build(p).face_points for p in heads]
+            return {"centres": np.array([(q.min(axis=0) + q.max(axis=0)) / 2 for q in points])}, {"heads": len(heads)}
+
+        arrays, _ = load_or_build(cache_root(cache_dir) / f"face-boxes-v{FACE_BOX_VERSION}-{key}", ("centres",),
+                                  compute)
+        _CENTRES[key] = np.array(arrays["centres"], np.float64)
+    return _CENTRES[key].copy()
+
+
+_CENTRES: dict[str, np.ndarray] = {}
