@@ -1,6 +1,7 @@
 """Inputs that used to be accepted but wrong are refused with one clear error: non-finite weights in every
-format we load, a missing optional extra, out-of-range targets and shots, bad CLI numbers, and env inputs
-that Gymnasium's conventions do not take (bool actions, fractional series, batched continuous actions).
+format we load (checkpoints and --init-from trunks included), a missing optional extra, out-of-range targets
+and shots, bad CLI and training-script numbers, config fields that are not finite or out of range, and env
+inputs that Gymnasium's conventions do not take (bool actions, fractional series, batched continuous actions).
 
 Everything runs on the built-in procedural heads (lookup backend), so it needs no ../shared."""
 from __future__ import annotations
@@ -8,6 +9,7 @@ from __future__ import annotations
 import json
 import os
 import re
+import shutil
 import subprocess
 import sys
 
@@ -16,16 +18,20 @@ import numpy as np
 import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
+from safetensors.torch import load_file, save_file
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from mjfrontal.agents import KerasWeightsError, OracleAgent, TableINet, load_keras_weights, make_agent
 from mjfrontal.agents.keras_import import _BNS, _CONVS, _DENSES
-from mjfrontal.agents.pose import PoseControllerAgent, save_pose_net
+from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, save_pose_net
 from mjfrontal.agents.rates import save_rate_net
 from mjfrontal.agents.weights import WeightsError, check_finite
 from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
 from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
-from mjfrontal.training import DQNConfig, get_preset
+from mjfrontal.training import CheckpointError, DQNConfig, get_preset, train_dqn
+from mjfrontal.training.checkpoint import load_checkpoint
+from mjfrontal.training.dqn import make_env, make_model
+from mjfrontal.training.ppo import PPO_PRESETS, PPOConfig, load_trunk, make_ppo, make_vec_env, train_ppo
 from mjfrontal.training.weights import save_qnet
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -105,7 +111,7 @@ def test_cli_takes_a_target_at_the_grid_corner(synthetic_faces, cache_dir, tmp_p
     ("export-onnx", ["--agent", "models/dqn-default-synthetic.safetensors", "--out", "OUT/q.onnx"], ("onnx",),
      "the ONNX export needs onnx, which is not installed: pip install 'mjfrontal[deploy]'"),
     ("sweep", ["--preset", "smoke", "--seeds", "1", "--out", "OUT/sweep"], ("ray",),
-     "pip install 'mjfrontal[sweep]'"),
+     "the sweep needs ray, which is not installed: pip install 'mjfrontal[sweep]'"),
 ])
 def test_cli_names_the_missing_extra(command, args, hide, message, tmp_path):
     repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -377,3 +383,219 @@ def test_env_checkers_pass(discrete, continuous):
     for env in (discrete, continuous):
         check_env(env)
         sb3_check_env(env, warn=True)
+
+
+# ---- checkpoints and --init-from: non-finite values refused, naming the file and the tensor ------------
+
+@pytest.fixture(scope="module")
+def checkpoint(synthetic_faces, tmp_path_factory):
+    """A smoke run's checkpoint after 50 updates since the target's last copy (step 150, an episode
+    boundary): its target cache holds valid and invalid entries."""
+    out = tmp_path_factory.mktemp("run")
+    config = get_preset("smoke", total_steps=150, torch_threads=1, eval_episodes=2)
+    train_dqn(config, synthetic_faces, out, progress=False)
+    return config.resolved(), out / "checkpoints" / "step_0000150"
+
+
+def _copy_checkpoint(checkpoint, tmp_path):
+    ckpt = tmp_path / checkpoint[1].name
+    shutil.copytree(checkpoint[1], ckpt)
+    return ckpt
+
+
+def _resume(config, faces, ckpt):
+    env = make_env(config, faces)
+    try:
+        model = make_model(config, env)
+        load_checkpoint(model, ckpt)
+        return model
+    finally:
+        env.close()
+
+
+def _poison_safetensors(path, value: float) -> str:
+    tensors = load_file(str(path))
+    name = next(k for k, v in sorted(tensors.items()) if v.is_floating_point() and v.numel() > 1)
+    tensors[name].view(-1)[1] = value
+    save_file(tensors, str(path))
+    return name
+
+
+def _rewrite_npz(path, **changes) -> None:
+    with np.load(path, allow_pickle=False) as data:
+        arrays = {name: data[name] for name in data.files}
+    for name, change in changes.items():
+        change(arrays[name], arrays)
+    np.savez(path, **arrays)
+
+
+@pytest.mark.parametrize("file", ["model.safetensors", "optimizer.safetensors"])
+@pytest.mark.parametrize("value", [float("nan"), -float("inf")])
+def test_checkpoint_weights_with_non_finite_tensors_are_refused(checkpoint, synthetic_faces, tmp_path, file, value):
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    _resume(config, synthetic_faces, ckpt)  # the copy resumes as it is
+    name = _poison_safetensors(ckpt / file, value)
+    with pytest.raises(CheckpointError, match=re.escape(f"{ckpt / file}: tensor {name!r} holds ")):
+        _resume(config, synthetic_faces, ckpt)
+
+
+def test_a_corrupted_checkpoint_file_keeps_its_message(checkpoint, synthetic_faces, tmp_path):
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    (ckpt / "optimizer.safetensors").write_bytes(b"\x00" * 64)
+    with pytest.raises(CheckpointError, match=re.escape(f"{ckpt / 'optimizer.safetensors'}: corrupted safetensors")):
+        _resume(config, synthetic_faces, ckpt)
+
+
+def _set_reward(rewards, arrays):
+    rewards[7, 0] = np.nan
+
+
+def _poison_valid_entry(q, arrays):
+    q[np.flatnonzero(arrays["target_q_valid"])[0], 2] = np.inf
+
+
+@pytest.mark.parametrize("changes, tensor", [({"rewards": _set_reward}, "rewards"),
+                                             ({"target_q": _poison_valid_entry}, "target_q[target_q_valid]")],
+                         ids=["reward", "valid-cache-entry"])
+def test_checkpoint_replay_with_non_finite_values_is_refused(checkpoint, synthetic_faces, tmp_path, changes, tensor):
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    _rewrite_npz(ckpt / "replay.npz", **changes)
+    with pytest.raises(CheckpointError, match=re.escape(f"{ckpt / 'replay.npz'}: tensor {tensor!r} holds ")):
+        _resume(config, synthetic_faces, ckpt)
+
+
+def test_an_invalid_cache_entry_is_not_checked(checkpoint, synthetic_faces, tmp_path):
+    """An invalid entry's value is never read (it is computed again first): whatever it holds resumes."""
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    with np.load(ckpt / "replay.npz", allow_pickle=False) as data:
+        valid = data["target_q_valid"]
+    assert valid.any() and not valid.all()
+    row = int(np.flatnonzero(~valid)[0])
+    _rewrite_npz(ckpt / "replay.npz", target_q=lambda q, arrays: q.__setitem__((row, 0), np.nan))
+    model = _resume(config, synthetic_faces, ckpt)
+    assert np.array_equal(model._tq_valid, valid) and bool(torch.isnan(model._tq[row, 0]))
+
+
+def test_a_non_finite_trunk_is_refused_before_the_run_folder(synthetic_faces, tmp_path):
+    trunk = save_qnet(_poisoned(5, float("nan")), tmp_path / "trunk.safetensors")
+    config = PPO_PRESETS["smoke"].replace(init_from=str(trunk))
+    with pytest.raises(WeightsError, match=re.escape(f"{trunk}: tensor 'head.4.bias' holds 1 NaN")):
+        train_ppo(config, synthetic_faces, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    env = make_vec_env(PPO_PRESETS["smoke"], synthetic_faces)
+    try:
+        extractor = make_ppo(PPO_PRESETS["smoke"], env).policy.features_extractor
+    finally:
+        env.close()
+    poisoned = save_qnet(_poisoned_trunk(), tmp_path / "conv.safetensors")
+    with pytest.raises(WeightsError, match=re.escape(f"{poisoned}: tensor 'features.0.weight' holds 0 NaN and 1 inf")):
+        load_trunk(extractor, poisoned)
+    load_trunk(extractor, save_qnet(TableINet(5), tmp_path / "clean.safetensors"))  # a finite one loads
+
+
+def _poisoned_trunk() -> TableINet:
+    net = TableINet(5)
+    with torch.no_grad():
+        net.features[0].weight[0, 0, 0, 0] = float("inf")
+    return net
+
+
+# ---- configs: every number field finite, of its type, in its range, named ------------------------------
+
+NAN, INF = float("nan"), float("inf")
+
+
+@pytest.mark.parametrize("field, value, expected", [
+    ("learning_rate", NAN, "a finite number > 0"), ("gamma", NAN, "a finite number in (0, 1]"),
+    ("gamma", INF, "a finite number in (0, 1]"), ("huber_delta", -INF, "a finite number > 0"),
+    ("rmsprop_alpha", NAN, "a finite number in [0, 1]"), ("rmsprop_eps", NAN, "a finite number >= 0"),
+    ("rmsprop_momentum", INF, "a finite number >= 0"), ("bn_momentum", NAN, "a finite number in [0, 1]"),
+    ("max_grad_norm", NAN, "a finite number > 0, or None for no clipping"),
+    ("max_grad_norm", INF, "a finite number > 0, or None for no clipping"),
+    ("exploration_initial_eps", NAN, "a finite number in [0, 1]"),
+    ("exploration_final_eps", 1.5, "a finite number in [0, 1]"),
+    ("total_steps", NAN, "an integer >= 1"), ("batch_size", 2.5, "an integer >= 1"),
+    ("learning_starts", -1, "an integer >= 0"), ("seed", -1, "an integer in [0, 4294967295]"),
+    ("torch_threads", 0, "an integer >= 1"), ("learning_rate", "1e-4", "a finite number > 0"),
+])
+def test_dqn_config_refuses_bad_numbers(field, value, expected):
+    message = f"invalid DQN config: {field}={value!r} (expected {expected})"
+    with pytest.raises(ValueError, match=re.escape(message)):
+        DQNConfig(**{field: value})
+    with pytest.raises(ValueError, match=re.escape(message)):
+        DQNConfig.from_dict({field: value})  # a config.json read back on --resume
+
+
+@pytest.mark.parametrize("field, value, expected", [
+    ("learning_rate", NAN, "a finite number > 0"), ("gamma", NAN, "a finite number in (0, 1]"),
+    ("gae_lambda", INF, "a finite number in [0, 1]"), ("clip_range", NAN, "a finite number > 0"),
+    ("ent_coef", NAN, "a finite number"), ("vf_coef", -INF, "a finite number >= 0"),
+    ("max_grad_norm", INF, "a finite number > 0"), ("log_std_init", NAN, "a finite number"),
+    ("head_speed", NAN, "a finite number >= 0"), ("n_envs", 1.0, "an integer >= 1"),
+    ("seed", 2**32, "an integer in [0, 4294967295]"),
+])
+def test_ppo_config_refuses_bad_numbers(field, value, expected):
+    with pytest.raises(ValueError, match=re.escape(f"invalid PPO config: {field}={value!r} (expected {expected})")):
+        PPOConfig(**{field: value})
+
+
+@pytest.mark.parametrize("field, value, expected", [
+    ("epochs", 0, "an integer >= 1"), ("batch_size", 0, "an integer >= 1"), ("lr", NAN, "a finite number > 0"),
+    ("lr", 0.0, "a finite number > 0"), ("weight_decay", INF, "a finite number >= 0"),
+    ("shift", -1, "an integer >= 0"), ("brightness", NAN, "a finite number in [0, 1]"),
+    ("seed", -3, "an integer in [0, 4294967295]"), ("epochs", True, "an integer >= 1"),
+])
+def test_pose_config_refuses_bad_numbers(field, value, expected):
+    with pytest.raises(ValueError, match=re.escape(f"invalid pose regressor config: {field}={value!r} "
+                                                   f"(expected {expected})")):
+        PoseConfig(**{field: value})
+    with pytest.raises(ValueError, match=re.escape("flip='no' (expected True or False)")):
+        PoseConfig(flip="no")
+
+
+def test_configs_gather_every_fault_and_take_the_presets():
+    with pytest.raises(ValueError, match=r"learning_rate=nan .*, gamma=nan "):
+        DQNConfig(learning_rate=NAN, gamma=NAN)
+    for name in ("paper", "default", "smoke"):
+        get_preset(name)
+    assert DQNConfig(max_grad_norm=None, torch_threads=None, gamma=1, seed=np.int64(3)).gamma == 1
+    for preset in PPO_PRESETS.values():
+        preset.replace(ent_coef=-0.01, log_std_init=-2.0)
+    assert PoseConfig(brightness=0, shift=0, weight_decay=0.0) == PoseConfig(brightness=0.0, shift=0, weight_decay=0)
+
+
+# ---- the training scripts' numbers, refused by the CLI's argparse types ----------------------------------
+
+def run_script(script: str, *args: str) -> subprocess.CompletedProcess:
+    repo = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    return subprocess.run([sys.executable, os.path.join(repo, "training", script), *args], capture_output=True,
+                          text=True, env=env, timeout=600, check=False)
+
+
+@pytest.mark.parametrize("script, args, message", [
+    ("train_continuous.py", ["--total-steps", "0"], "argument --total-steps: expected an integer >= 1, got '0'"),
+    ("train_continuous.py", ["--eval-every", "1.5"], "argument --eval-every: expected an integer >= 1, got '1.5'"),
+    ("train_continuous.py", ["--eval-episodes", "-2"], "argument --eval-episodes: expected an integer >= 1"),
+    ("train_continuous.py", ["--seed", "-1"], "argument --seed: expected an integer seed in [0, 4294967295], got '-1'"),
+    ("train_continuous.py", ["--head-speed", "nan"], "argument --head-speed: expected a finite number >= 0, got 'nan'"),
+    ("train_pose_regressor.py", ["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+    ("train_pose_regressor.py", ["--epochs", "x"], "argument --epochs: expected an integer >= 1, got 'x'"),
+    ("train_pose_regressor.py", ["--batch-size", "2.5"], "argument --batch-size: expected an integer >= 1"),
+    ("train_pose_regressor.py", ["--seed", "4294967296"], "argument --seed: expected an integer seed in"),
+    ("train_pose_regressor.py", ["--brightness", "inf"], "argument --brightness: expected a finite number >= 0"),
+    ("train_pose_regressor.py", ["--flip", "False"], "unrecognized arguments: False"),  # --flip / --no-flip
+])
+def test_training_scripts_refuse_bad_numbers(script, args, message):
+    assert_refused(run_script(script, *args), message, one_line=False)
+
+
+def test_pose_script_names_a_bad_field_in_one_line(tmp_path):
+    result = run_script("train_pose_regressor.py", "--lr", "nan", "--out", str(tmp_path / "p.safetensors"))
+    assert_refused(result, "train_pose_regressor.py: error: invalid pose regressor config: lr=nan (expected a "
+                           "finite number > 0)")
+    assert not list(tmp_path.iterdir())
