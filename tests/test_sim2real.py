@@ -69,11 +69,11 @@ def test_image_randomisation_is_deterministic_per_seed(synthetic_faces):
 
 
 def test_randomized_faces_orders_copies_after_the_originals(synthetic_faces):
-    faces = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1)
+    faces = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
     assert faces.n_series == 6
     assert np.array_equal(faces.crops[0], synthetic_faces.crops[0])
     assert np.array_equal(faces.crops[1], synthetic_faces.crops[5])
-    again = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1)
+    again = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
     assert np.array_equal(faces.crops, again.crops)
     with pytest.raises(ValueError, match="sessions"):
         randomized_faces(synthetic_faces, (0,), sessions=0)

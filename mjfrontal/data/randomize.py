@@ -14,6 +14,7 @@ from __future__ import annotations
 import kornia.augmentation as K
 import numpy as np
 import torch
+from tqdm.auto import tqdm
 
 from .faceset import FaceSet
 
@@ -37,14 +38,14 @@ def sim2real_pipeline(strength: float = 1.0) -> torch.nn.Module:
     )
 
 
-def randomize_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0) -> np.ndarray:
+def randomize_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0, progress: bool = False) -> np.ndarray:
     """Randomised copies of ``crops`` (any leading shape, then 64x64x3 uint8 RGB), the same shape."""
     flat = np.ascontiguousarray(crops).reshape(-1, *crops.shape[-3:])
     out = np.empty_like(flat)
     pipeline = sim2real_pipeline(strength)
     with torch.random.fork_rng(devices=[]):  # kornia draws from torch's global generator
         torch.manual_seed(seed)
-        for start in range(0, len(flat), CHUNK):
+        for start in tqdm(range(0, len(flat), CHUNK), desc="randomising crops", unit="chunk", disable=not progress):
             x = torch.from_numpy(flat[start:start + CHUNK]).permute(0, 3, 1, 2).to(torch.float32) / 255.0
             y = pipeline(x).clamp_(0.0, 1.0).mul_(255.0).round_().to(torch.uint8)
             out[start:start + CHUNK] = y.permute(0, 2, 3, 1).numpy()
@@ -52,7 +53,7 @@ def randomize_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0) -> 
 
 
 def randomized_faces(faces: FaceSet, series: tuple[int, ...], sessions: int, strength: float = 1.0,
-                     seed: int = 0, keep_original: bool = True) -> FaceSet:
+                     seed: int = 0, keep_original: bool = True, progress: bool = True) -> FaceSet:
     """A FaceSet of ``sessions`` randomised copies of each of ``series`` (after the originals, if kept).
 
     Series are ordered copy-major: copy k of series ``series[i]`` is series ``k * len(series) + i``. A copy's
@@ -62,7 +63,7 @@ def randomized_faces(faces: FaceSet, series: tuple[int, ...], sessions: int, str
     idx = list(series)
     base = faces.crops[idx]
     copies = [np.asarray(base)] if keep_original else []
-    copies += [randomize_crops(base, strength, seed=seed * 1000 + k) for k in range(sessions)]
+    copies += [randomize_crops(base, strength, seed=seed * 1000 + k, progress=progress) for k in range(sessions)]
     crops = np.concatenate(copies)
     return FaceSet(crops=crops, views=crops, source=f"{faces.source}, {sessions} randomised sessions "
                                                     f"(strength {strength}, seed {seed})")
