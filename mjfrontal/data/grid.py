@@ -6,16 +6,34 @@ poses of the inner grid.
 """
 from __future__ import annotations
 
+import bisect
 import math
 import numbers
 
 TILTS: tuple[int, ...] = (-60, -30, -15, 0, 15, 30, 60)
 PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
-EXTREME_TILTS: tuple[int, ...] = (-90, 90)
 TILT_INDEX: dict[int, int] = {t: i for i, t in enumerate(TILTS)}
 PAN_INDEX: dict[int, int] = {p: i for i, p in enumerate(PANS)}
 TILT_RANGE = (float(TILTS[0]), float(TILTS[-1]))  # the continuous poses of the MDP's part of the sphere
 PAN_RANGE = (float(PANS[0]), float(PANS[-1]))
+
+# A pose this close (degrees) to the midpoint of two neighbouring grid values is ON the cell boundary. MuJoCo's
+# measured pose misses an exact boundary by a few ulps (7.5 comes back as 7.499999999999999): without the
+# band, the lookup and mujoco backends would show different cells there.
+TIE_TOL = 1e-9
+# The midpoints between neighbouring grid values (the cell boundaries).
+_TILT_CUTS = tuple((a + b) / 2 for a, b in zip(TILTS, TILTS[1:]))
+_PAN_CUTS = tuple((a + b) / 2 for a, b in zip(PANS, PANS[1:]))
+
+
+def nearest_grid_index(tilt: float, pan: float) -> tuple[int, int]:
+    """(tilt index, pan index) of the grid pose nearest to (tilt, pan), the one lookup every layer uses.
+
+    A pose on a cell boundary (within ``TIE_TOL`` of a midpoint) goes to the LOWER grid value: pan 7.5 -> 0,
+    pan -7.5 -> -15 (the rule the lookup backend has always had, so no shipped number moves). Poses off the
+    grid clamp to its edge.
+    """
+    return bisect.bisect_left(_TILT_CUTS, tilt - TIE_TOL), bisect.bisect_left(_PAN_CUTS, pan - TIE_TOL)
 
 # Every pose of a series in the order of the HPID file index II (00..92).
 POSES: tuple[tuple[int, int], ...] = (
@@ -26,7 +44,6 @@ POSE_INDEX: dict[tuple[int, int], int] = {pose: i for i, pose in enumerate(POSES
 GRID_POSE_INDEX: tuple[tuple[int, ...], ...] = tuple(
     tuple(POSE_INDEX[(t, p)] for p in PANS) for t in TILTS
 )
-FRONTAL = (TILTS.index(0), PANS.index(0))
 SERIES_PER_PERSON = 2
 
 

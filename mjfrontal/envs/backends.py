@@ -9,8 +9,8 @@ from typing import Protocol
 
 import numpy as np
 
-from ..data.grid import PAN_INDEX, PAN_RANGE, TILT_INDEX, TILT_RANGE
 from ..data import PANS, TILTS, FaceSet
+from ..data.grid import PAN_RANGE, TILT_RANGE, nearest_grid_index
 from .motion import relative_pose
 
 
@@ -23,12 +23,6 @@ class Backend(Protocol):
     def observation(self) -> np.ndarray: ...
     def view(self) -> np.ndarray: ...
     def close(self) -> None: ...
-
-
-
-
-def nearest_index(values: tuple[int, ...], x: float) -> int:
-    return min(range(len(values)), key=lambda i: abs(values[i] - x))
 
 
 class LookupBackend:
@@ -48,9 +42,7 @@ class LookupBackend:
     def move_to(self, tilt: float, pan: float) -> dict:
         self._tilt, self._pan = tilt, pan
         seen_tilt, seen_pan = relative_pose(tilt, pan, *self._head)
-        ti, pi = TILT_INDEX.get(seen_tilt), PAN_INDEX.get(seen_pan)  # grid poses: the fast path
-        self._ti = nearest_index(TILTS, seen_tilt) if ti is None else ti
-        self._pi = nearest_index(PANS, seen_pan) if pi is None else pi
+        self._ti, self._pi = nearest_grid_index(seen_tilt, seen_pan)
         return {}
 
     def set_head(self, tilt: float, pan: float) -> None:

@@ -7,20 +7,19 @@ positive towards the drone's own right when it faces the head (flying to its lef
 """
 from __future__ import annotations
 
-import bisect
 import math
 
 import numpy as np
 
-TILTS: tuple[int, ...] = (-60, -30, -15, 0, 15, 30, 60)
-PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
-TILT_LIMITS: tuple[float, float] = (-60.0, 60.0)
-PAN_LIMITS: tuple[float, float] = (-90.0, 90.0)
-HEAD_POS: tuple[float, float, float] = (0.0, 0.0, 1.7)
+# The grid and its nearest-cell lookup live in data/grid.py (one definition for every layer); re-exported here.
+from ..data.grid import PAN_RANGE, PANS, TILT_RANGE, TILTS, nearest_grid_index
 
-# Midpoints between neighbouring grid values: bisecting them gives the nearest grid index.
-_TILT_CUTS = tuple((a + b) / 2 for a, b in zip(TILTS, TILTS[1:]))
-_PAN_CUTS = tuple((a + b) / 2 for a, b in zip(PANS, PANS[1:]))
+__all__ = ["TILTS", "PANS", "TILT_LIMITS", "PAN_LIMITS", "HEAD_POS", "direction", "pose_to_position",
+           "position_to_pose", "nearest_grid_index", "check_pose"]
+
+TILT_LIMITS: tuple[float, float] = TILT_RANGE  # the flight bounds: the grid's range
+PAN_LIMITS: tuple[float, float] = PAN_RANGE
+HEAD_POS: tuple[float, float, float] = (0.0, 0.0, 1.7)
 
 
 def direction(tilt: float, pan: float) -> tuple[float, float, float]:
@@ -45,11 +44,6 @@ def position_to_pose(p, *, center=HEAD_POS, head_yaw: float = 0.0) -> tuple[floa
     if x == 0.0 and y == 0.0 and dz == 0.0:
         raise ValueError("position_to_pose: the point is the head centre, its pose is undefined")
     return -math.degrees(math.atan2(dz, math.hypot(x, y))), math.degrees(math.atan2(y, x))
-
-
-def nearest_grid_index(tilt: float, pan: float) -> tuple[int, int]:
-    """(tilt index, pan index) of the grid pose nearest to (tilt, pan); poses off the grid clamp to its edge."""
-    return bisect.bisect(_TILT_CUTS, tilt), bisect.bisect(_PAN_CUTS, pan)
 
 
 def check_pose(tilt, pan, what: str = "pose") -> tuple[float, float]:
