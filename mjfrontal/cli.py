@@ -3,62 +3,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import sys
 from pathlib import Path
 
 from . import __version__
+from .arguments import SEED_MAX, ShotAction, count, non_negative, seed  # noqa: F401  (re-exported)
 from .extras import MissingExtraError
-
-SEED_MAX = 2**32 - 1  # numpy's RandomState (the protocol's starts) and Gymnasium's seeding take [0, 2**32)
-
-
-# argparse types and actions: a bad number is refused where it is parsed, the message naming the flag
-def count(text: str) -> int:
-    """An integer >= 1 (episodes, steps, threads...)."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}")
-    return value
-
-
-def seed(text: str) -> int:
-    """A seed: an integer in [0, 2**32 - 1]."""
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer seed in [0, {SEED_MAX}], got {text!r}") from None
-    if not 0 <= value <= SEED_MAX:
-        raise argparse.ArgumentTypeError(f"expected an integer seed in [0, {SEED_MAX}], got {text!r}")
-    return value
-
-
-def non_negative(text: str) -> float:
-    """A finite number >= 0 (a head speed)."""
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}") from None
-    if not (math.isfinite(value) and value >= 0):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
-    return value
-
-
-class ShotAction(argparse.Action):
-    """``--target``/``--shot TILT PAN``: checked by :func:`~mjfrontal.envs.base.check_target` (finite, tilt
-    and pan within the pose grid's ranges), stored as a (tilt, pan) tuple."""
-
-    def __call__(self, parser, namespace, values, option_string=None):
-        from .envs.base import check_target
-
-        try:
-            setattr(namespace, self.dest, check_target(values, what=""))
-        except (TypeError, ValueError) as exc:
-            raise argparse.ArgumentError(self, str(exc)) from None
 
 
 def _add_data_args(p: argparse.ArgumentParser) -> None:
@@ -120,6 +71,7 @@ def _dataset_report(faces, splits: list[str], train_persons: int | None) -> dict
 def _evaluate(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
+    from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
     from .evaluation import as_dicts, evaluate, markdown_table
 
     import torch
@@ -153,6 +105,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 def _track(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
+    from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
     from .evaluation.tracking import plot_tracking, track, write_tracking_csv
 
     import torch
@@ -163,7 +116,7 @@ def _track(args: argparse.Namespace) -> int:
     results = [track(agent, args.head_motion, speed, split=args.split, episodes=args.episodes, steps=args.steps,
                      seed=args.seed, faces=faces, backend=args.backend, reward=args.reward)
                for agent in agents for speed in args.head_speed]
-    print(f"| agent | head motion | speed (°/step) | steady |tilt| (°) | steady |pan| (°) |\n|---|---|---:|---:|---:|")
+    print("| agent | head motion | speed (°/step) | steady |tilt| (°) | steady |pan| (°) |\n|---|---|---:|---:|---:|")
     for r in results:
         print(f"| {r.agent} | {r.head_motion} | {r.head_speed:g} | {r.steady_tilt:.2f} | {r.steady_pan:.2f} |")
     out = Path(args.out)
@@ -200,7 +153,7 @@ def _synth_hpid(args: argparse.Namespace) -> int:
 def _export_onnx(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .agents.policies import QNetworkAgent
-    from .deploy import export_onnx
+    from .deploy import export_onnx  # also registers make_agent's .onnx loader
 
     agent = make_agent(args.agent)
     if not isinstance(agent, QNetworkAgent):
@@ -212,6 +165,7 @@ def _export_onnx(args: argparse.Namespace) -> int:
 def _video(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
+    from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
     from .envs import FrontalShotContinuousEnv, FrontalShotEnv
     from .evaluation.protocol import start_options
     from .evaluation.video import record_rollout

@@ -6,7 +6,7 @@ import json
 import sys
 from pathlib import Path
 
-from ..cli import ShotAction, count, seed
+from ..arguments import ShotAction, count, seed
 from .config import PRESETS, DQNConfig, get_preset
 
 DESCRIPTION = ("Train the paper's DQN agent on the discrete env (train split), evaluating every --eval-every "
@@ -26,7 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--seed", type=seed, help="training seed")
     parser.add_argument("--shot", type=float, nargs=2, action=ShotAction, metavar=("TILT", "PAN"),
                         help="train for a non-frontal shot: the target tilt and pan (degrees; default 0 0)")
-    parser.add_argument("--threads", type=count, metavar="N", help="torch threads (default 1: see DQNConfig.torch_threads)")
+    parser.add_argument("--threads", type=count, metavar="N",
+                        help="torch threads (default 1: see DQNConfig.torch_threads)")
     parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
                         help="float32 convolutions even where the CPU has bf16")
     parser.add_argument("--fused", action=argparse.BooleanOptionalAction, default=None,

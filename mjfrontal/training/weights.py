@@ -1,39 +1,9 @@
-"""Trained Q-network weights for evaluation: a TableINet state dict in safetensors, its input convention in
-the metadata. No pickle."""
+"""Trained Q-network weights: the format lives in :mod:`mjfrontal.agents.qnet` (next to rates.py and pose.py);
+re-exported here, where training writes them."""
 from __future__ import annotations
 
-import os
-from pathlib import Path
-
-import torch
-
-from ..agents.network import TableINet
-from ..agents.policies import QNetworkAgent
-from ..agents.weights import WeightsError, read_metadata, save_table_i
-from ..agents.weights import load_table_i as _load
+from ..agents.qnet import FORMAT, INPUT, load_qnet, load_table_i, rgb01_preprocess, save_qnet
+from ..agents.weights import WeightsError, read_metadata
 
 __all__ = ["FORMAT", "INPUT", "WeightsError", "load_qnet", "load_table_i", "read_metadata", "rgb01_preprocess",
            "save_qnet"]
-
-FORMAT = "mjfrontal-qnet-v1"
-INPUT = "rgb01"  # (N, 3, 64, 64) float: RGB / 255, channels first
-
-
-def rgb01_preprocess(obs_rgb: torch.Tensor) -> torch.Tensor:
-    """(N, 64, 64, 3) RGB uint8 observations -> (N, 3, 64, 64) float RGB / 255, the trained network's input."""
-    return obs_rgb.permute(0, 3, 1, 2).to(torch.float32) / 255.0
-
-
-def save_qnet(net: TableINet, path: str | os.PathLike, **metadata) -> Path:
-    """Write a Q-network atomically, with the format and input convention in the metadata."""
-    return save_table_i(net, path, FORMAT, INPUT, **metadata)
-
-
-def load_table_i(path: str | os.PathLike) -> TableINet:
-    """The Q-network (eval mode) stored at ``path``, after checking its metadata."""
-    return _load(path, FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network")
-
-
-def load_qnet(path: str | os.PathLike, name: str | None = None) -> QNetworkAgent:
-    """A greedy agent on the trained weights at ``path`` (a ``step_*.safetensors`` or ``best.safetensors``)."""
-    return QNetworkAgent(load_table_i(path), rgb01_preprocess, name=name or f"D-RL {Path(path).name}")

@@ -1,0 +1,37 @@
+"""Trained Q-network weights for evaluation: a TableINet state dict in safetensors, its input convention in
+the metadata. No pickle. (The siblings: rates.py for the continuous-control agents, pose.py for the pose
+regressor.)"""
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import torch
+
+from .network import TableINet
+from .policies import QNetworkAgent
+from .weights import load_table_i as _load
+from .weights import save_table_i
+
+FORMAT = "mjfrontal-qnet-v1"
+INPUT = "rgb01"  # (N, 3, 64, 64) float: RGB / 255, channels first
+
+
+def rgb01_preprocess(obs_rgb: torch.Tensor) -> torch.Tensor:
+    """(N, 64, 64, 3) RGB uint8 observations -> (N, 3, 64, 64) float RGB / 255, the trained network's input."""
+    return obs_rgb.permute(0, 3, 1, 2).to(torch.float32) / 255.0
+
+
+def save_qnet(net: TableINet, path: str | os.PathLike, **metadata) -> Path:
+    """Write a Q-network atomically, with the format and input convention in the metadata."""
+    return save_table_i(net, path, FORMAT, INPUT, **metadata)
+
+
+def load_table_i(path: str | os.PathLike) -> TableINet:
+    """The Q-network (eval mode) stored at ``path``, after checking its metadata."""
+    return _load(path, FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network")
+
+
+def load_qnet(path: str | os.PathLike, name: str | None = None) -> QNetworkAgent:
+    """A greedy agent on the trained weights at ``path`` (a ``step_*.safetensors`` or ``best.safetensors``)."""
+    return QNetworkAgent(load_table_i(path), rgb01_preprocess, name=name or f"D-RL {Path(path).name}")
