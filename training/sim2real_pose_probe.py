@@ -40,6 +40,8 @@ def main(argv=None) -> int:
     parser.add_argument("--pan-gain", type=float, default=1.0)
     parser.add_argument("--box-scale", type=float, default=1.0)
     parser.add_argument("--studio-randomize", action="store_true", help="randomised lamps and wall per series")
+    parser.add_argument("--brow-gain", type=float, default=1.0)
+    parser.add_argument("--nose-gain", type=float, default=1.0)
     parser.add_argument("--sessions", type=int, default=0, help="kornia-randomised copies of each train series")
     parser.add_argument("--strength", type=float, default=1.0, help="of the kornia randomisation")
     parser.add_argument("--epochs", type=count, default=40)
@@ -49,7 +51,8 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="save the regressor here (safetensors)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    capture = Capture(args.tilt_gain, args.pan_gain, args.box_scale, args.studio_randomize)
+    capture = Capture(args.tilt_gain, args.pan_gain, args.box_scale, args.studio_randomize, args.brow_gain,
+                      args.nose_gain)
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])

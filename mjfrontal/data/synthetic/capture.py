@@ -1,20 +1,22 @@
 """How the studio photographs a head for a pose label: the capture geometry and the session's randomisation.
 
 The default ``Capture()`` is the geometric one the built-in heads were always rendered with: the camera sits
-at elevation -tilt and azimuth pan, and the face box wraps the face points. ``HPID_CAPTURE`` is that studio
-matched to Pointing'04, where a subject turned the head to look at a marker on the wall: heads turn less than
-the marker's direction, most in tilt, so a label maps to a smaller head rotation. Its gains were calibrated on
-the real *train* persons 1-10 only (see the README's Sim-to-real section for how).
+at elevation -tilt and azimuth pan, and the face box wraps the face points. Gains below 1 match
+Pointing'04, where a subject turned the head to look at a marker on the wall, and heads turn less than the
+marker's direction, most in tilt (see the README's Sim-to-real section for what has been measured).
 
 ``randomize`` varies, per series and deterministically from its seed, what a photo of that session looks
-like: the lamps (how many, where, colour, intensity), the wall behind the head (its grey, tint and a
-noise texture), and a skin and hair texture of procedural noise.
+like: the lamps (how many, where, colour, intensity) and the wall behind the head (its grey, tint and a
+speckle texture). ``brow_gain`` and ``nose_gain`` change the features that read most differently from real
+faces at 64x64.
 """
 from __future__ import annotations
 
 import hashlib
 import json
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
+
+from .head import HeadParams
 
 
 @dataclass(frozen=True)
@@ -23,9 +25,11 @@ class Capture:
     pan_gain: float = 1.0    # and in pan
     box_scale: float = 1.0   # face box size relative to the box round the face points
     randomize: bool = False  # the session's lamps, wall and textures drawn from its seed
+    brow_gain: float = 1.0   # brows this many times thicker (and darker above 1): real brows read strongly
+    nose_gain: float = 1.0   # the nose stands out of the face this many times as far
 
     def __post_init__(self):
-        for name in ("tilt_gain", "pan_gain", "box_scale"):
+        for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not 0.1 <= value <= 2.0:
                 raise ValueError(f"Capture.{name} must be a number in [0.1, 2.0], got {value!r}")
@@ -33,6 +37,15 @@ class Capture:
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
         """The geometric (elevation-free) pose at which the head is seen for label (tilt, pan)."""
         return self.tilt_gain * tilt, self.pan_gain * pan
+
+    def head(self, params: HeadParams) -> HeadParams:
+        """The head as this capture shows it (the default: unchanged)."""
+        if self.brow_gain == 1.0 and self.nose_gain == 1.0:
+            return params
+        darker = min(1.0, 1.0 / self.brow_gain)
+        return replace(params, brow_thickness=params.brow_thickness * self.brow_gain,
+                       brow_colour=tuple(c * darker for c in params.brow_colour),
+                       nose_depth=params.nose_depth * self.nose_gain)
 
     @property
     def is_default(self) -> bool:

@@ -93,7 +93,7 @@ def _render_series(job: tuple[Path, int, int, int, Capture]) -> tuple[int, int]:
     from .studio import Studio  # imported here so that workers set up their own GL
 
     root, person, series, seed, capture = job
-    head = series_variant(subject(person_subject(person, seed)), series)
+    head = capture.head(series_variant(subject(person_subject(person, seed)), series))
     folder = root / f"Person{person:02d}"
     with Studio(head, capture=capture, session_seed=[seed, person, series]) as studio:
         for index, (tilt, pan) in enumerate(POSES):
