@@ -71,7 +71,7 @@ def test_discrete_flown_matches_the_mdp(billboard_faces):
 
 def _make(hpid, cache):
     def thunk():
-        import mjfrontal  # noqa: F401  (registers the ids in the worker)
+        import mjfrontal  # noqa: F401,F811  (registers the ids in the worker)
         return gym.make("mjfrontal/FrontalShot-v0", hpid=hpid, cache_dir=cache, backend="mujoco")
     return thunk
 

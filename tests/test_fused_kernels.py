@@ -12,7 +12,7 @@ from torch import nn
 from mjfrontal.agents import fused
 from mjfrontal.agents.dqn import TableIExtractor, _fold_bn
 from mjfrontal.agents.fused.optim import FusedRMSprop
-from mjfrontal.agents.fused.training import ConvBlocksTraining, DenseTraining
+from mjfrontal.agents.fused.training import DenseTraining
 from mjfrontal.training.config import get_preset
 from mjfrontal.training.dqn import make_env, make_model
 

@@ -28,7 +28,8 @@ def _keras_forward(f: h5py.File, x_hwc: np.ndarray) -> np.ndarray:
         win = np.lib.stride_tricks.sliding_window_view(x_hwc, k.shape[:2], axis=(0, 1))[::stride, ::stride]
         x_hwc = np.einsum("ijcab,abcd->ijd", win, k) + w(f"conv_layer_{i}", "bias")
         bn = f"batch_norm_layer_{i}"
-        x_hwc = (x_hwc - w(bn, "moving_mean")) / np.sqrt(w(bn, "moving_variance") + 1e-3) * w(bn, "gamma") + w(bn, "beta")
+        x_hwc = ((x_hwc - w(bn, "moving_mean")) / np.sqrt(w(bn, "moving_variance") + 1e-3) * w(bn, "gamma")
+                 + w(bn, "beta"))
         x_hwc = np.maximum(x_hwc, 0)
         h, wd = x_hwc.shape[0] // 2 * 2, x_hwc.shape[1] // 2 * 2
         x_hwc = x_hwc[:h, :wd].reshape(h // 2, 2, wd // 2, 2, -1).max(axis=(1, 3))

@@ -42,7 +42,8 @@ def load_keras_weights(path: str | os.PathLike) -> TableINet:
                                                                                   (conv.out_channels,))}
         for name, bn in zip(_BNS, bn_layers):
             n = (bn.num_features,)
-            state[bn] = {"weight": _weight(group, path, name, "gamma", n), "bias": _weight(group, path, name, "beta", n),
+            state[bn] = {"weight": _weight(group, path, name, "gamma", n),
+                         "bias": _weight(group, path, name, "beta", n),
                          "running_mean": _weight(group, path, name, "moving_mean", n),
                          "running_var": _weight(group, path, name, "moving_variance", n)}
         for name, dense in zip(_DENSES, dense_layers):

@@ -9,4 +9,5 @@ from .reward import EpisodeReward, frontal_error, raw_reward
 register(id="mjfrontal/FrontalShot-v0", entry_point="mjfrontal.envs.frontal_shot:FrontalShotEnv")
 register(id="mjfrontal/FrontalShotContinuous-v0", entry_point="mjfrontal.envs.continuous:FrontalShotContinuousEnv")
 
-__all__ = ["ACTIONS", "EpisodeReward", "FrontalShotBase", "FrontalShotContinuousEnv", "FrontalShotEnv", "frontal_error", "raw_reward"]
+__all__ = ["ACTIONS", "EpisodeReward", "FrontalShotBase", "FrontalShotContinuousEnv", "FrontalShotEnv", "frontal_error",
+           "raw_reward"]

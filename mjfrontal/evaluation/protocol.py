@@ -52,7 +52,8 @@ def protocol_starts(series_pool: tuple[int, ...], episodes: int, seed: int) -> l
 
 def start_options(series_pool: tuple[int, ...], episodes: int, seed: int) -> list[dict]:
     """The protocol's starts as ``reset`` options (degrees)."""
-    return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]} for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
+    return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]}
+            for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
 
 
 def run_episodes(agent, env, starts: list[dict], progress: bool = True, desc: str = "",

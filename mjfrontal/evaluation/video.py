@@ -82,8 +82,9 @@ def record_rollout(agent, env: FrontalShotBase, out: str | os.PathLike, starts: 
                 obs, info = env.reset(options=options)
                 action, total, truncated = "start", 0.0, False
                 while True:
-                    caption = [f"{agent.name}  episode {episode + 1}", f"tilt {info['tilt']:+.0f}  pan {info['pan']:+.0f}"
-                               f"  action: {action}", f"return {total:+.2f}"]
+                    caption = [f"{agent.name}  episode {episode + 1}",
+                               f"tilt {info['tilt']:+.0f}  pan {info['pan']:+.0f}  action: {action}",
+                               f"return {total:+.2f}"]
                     if env.motion is not None:
                         caption[-1] += f"   head turned to {info['head_tilt']:+.0f}/{info['head_pan']:+.0f}"
                     frame = _caption(camera.frame(), caption)

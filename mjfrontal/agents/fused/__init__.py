@@ -28,7 +28,8 @@ from ...data.cache import cache_root, ensure
 
 SOURCE = Path(__file__).with_name("block.cpp")
 LIBRARY = "block.so"
-FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC", "-std=c++17"]
+FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC",
+         "-std=c++17"]
 ABI_VERSION = 8
 
 

@@ -84,7 +84,10 @@ class FusedRMSprop(torch.optim.RMSprop):
             if not all(p.dtype == torch.float32 and _dense(p) for p in params):
                 return None
             n = len(params)
-            pointers = lambda ts: (ctypes.c_void_p * n)(*[t.data_ptr() for t in ts])
+
+            def pointers(ts):
+                return (ctypes.c_void_p * n)(*[t.data_ptr() for t in ts])
+
             cache.clear()
             cache[key] = (n, pointers(params), pointers(avgs), (ctypes.c_long * n)(*[p.numel() for p in params]),
                           [self.state[p]["step"] for p in params], params + avgs)
