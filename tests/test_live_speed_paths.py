@@ -58,6 +58,10 @@ def test_lazily_built_heads_render_as_the_one_model_scene(synthetic_faces, cache
                 backend.set_head(float(rng.uniform(-20, 20)), float(rng.uniform(-45, 45)))
             lazy = backend.observation()
             seen.add(s)
+            drawn, _ = backend.renderer.drawn(backend.data)  # what a video of the scene must draw
+            heads_drawn = {(mujoco.mj_id2name(drawn, mujoco.mjtObj.mjOBJ_GEOM, g) or "").split("_")[0]
+                           for g in range(drawn.ngeom)} - {""}
+            assert {h for h in heads_drawn if h.startswith("live")} == {f"live{s}"}
             assert backend.scene.live_heads.built() == tuple(sorted(seen))  # a head is compiled when first shown
             model.geom_rgba[:, 3] = 0.0
             model.geom_rgba[geoms[s], 3] = alpha[geoms[s]]

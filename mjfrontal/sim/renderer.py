@@ -91,18 +91,9 @@ class FaceRenderer:
         self._billboard = None if scene.live_heads is not None else _Target(m, None, _renderer(m, size))
         self._live_targets: dict[int, _Target] = {}
         self._open = True
-        self.series = 0
+        self.series = 0  # the series shown: its atlas on the billboard, or (live heads) its head
         self.cell = (0, 0)
         _OPEN.add(self)
-
-    @property
-    def series(self) -> int:
-        return self._series
-
-    @series.setter
-    def series(self, series: int) -> None:
-        """Show this series: its atlas on the billboard, or (live heads) its head."""
-        self._series = series
 
     def _target(self, data: mujoco.MjData) -> tuple[_Target, mujoco.MjData]:
         """What to draw now and the data to draw it at: the scene's model at ``data`` (billboard); the current
@@ -123,6 +114,14 @@ class FaceRenderer:
         mujoco.mj_kinematics(rm, rd)
         mujoco.mj_camlight(rm, rd)
         return t, rd
+
+    def drawn(self, data: mujoco.MjData) -> tuple[mujoco.MjModel, mujoco.MjData]:
+        """The model and data that the observation is drawn from at ``data``'s state: the flown ones on the
+        billboard; for live heads the current series' render model, its data synced to ``data`` (the flown
+        model holds no head: a tool that draws the scene itself, such as a video, draws this one)."""
+        self.frame_billboard(data)
+        target, drawn = self._target(data)
+        return target.model, drawn
 
     def frame_billboard(self, data: mujoco.MjData) -> None:
         """Point the billboard at the drone camera and show the face of the nearest grid pose.

@@ -195,6 +195,8 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None,
         _add_live_view(spec, centre)
         live = LiveHeads(heads, params, template, centre)
     model = spec.compile()
+    if live is not None:  # the billboard stays hidden: nothing shows the faces' crops around a live head
+        model.geom_rgba[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "billboard"), 3] = 0.0
     dof = model.jnt_dofadr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, "drone")]
     model.dof_damping[dof:dof + 3] = params.linear_drag  # world-frame linear velocity
     model.dof_damping[dof + 3:dof + 6] = params.angular_drag  # body-frame angular velocity

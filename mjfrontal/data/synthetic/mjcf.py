@@ -3,6 +3,7 @@
 The head is purely visual (contype = conaffinity = 0) and adds no lights or cameras; the body's frame is the
 head frame (origin at the head centre, face along +x, +z up). Geom masses are set explicitly (about 5 kg in all)
 so that a head on a moving body weighs what a head does. A scene that has its own neck passes ``neck=False``.
+``face_box_centres`` gives where the face boxes of a set of heads are centred without building them again.
 """
 from __future__ import annotations
 
