@@ -9,7 +9,9 @@ from gymnasium import spaces
 from ..data.grid import PAN_RANGE, TILT_RANGE
 from .base import FrontalShotBase, check_real
 
-RATE_MAX = 30.0  # deg/s at |action| = 1
+# deg/s at |action| = 1: the action's full scale. Not SimParams.rate_max (60 deg/s): that is the flight's own
+# clip on any commanded rate, above this scale so that a full action flies as commanded on both backends.
+RATE_MAX = 30.0
 DECISION_PERIOD = 0.5  # s per action: a full-rate action covers 15 deg, one grid step of pan
 
 

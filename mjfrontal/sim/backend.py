@@ -30,10 +30,6 @@ class MujocoBackend:
         self.renderer = FaceRenderer(self.scene, self.params)
         self.reset(0, 0.0, 0.0)
 
-    @property
-    def n_series(self) -> int:
-        return self.scene.n_series
-
     def reset(self, series: int, tilt: float, pan: float) -> None:
         """Place the drone hovering at rest at (tilt, pan) on the sphere (no flight), the head still (not
         turned), and show ``series``."""
