@@ -22,28 +22,36 @@ _GEOM = int(wrapper.mjbindings.enums.mjtObj.mjOBJ_GEOM)
 
 
 class SceneCamera:
-    """Renders the flown env's scene with dm_control's Physics, sharing the env's compiled model."""
+    """Renders the flown env's scene with dm_control's Physics, sharing the env's compiled models (the flown
+    one, or a live head's render model: ``MujocoBackend.drawn`` says which)."""
 
     def __init__(self, env: FrontalShotBase):
         if env.backend_name != "mujoco":
             raise ValueError("videos need the flown scene: make the env with backend='mujoco'")
         self.backend = env.backend
-        model = self.backend.scene.model
-        vis = model.vis.global_
-        vis.offwidth, vis.offheight = max(vis.offwidth, DRONE_W, THIRD_W), max(vis.offheight, HEIGHT)
-        self.physics = dm_mujoco.Physics.from_model(wrapper.MjModel(model))
+        self._physics: dict[int, dm_mujoco.Physics] = {}
         self.drone_view = wrapper.MjvOption()  # what the drone camera films: the face, not the drone's own nose
         self.drone_view.geomgroup[:] = 0
         self.drone_view.geomgroup[1] = 1
 
+    def physics(self, model) -> dm_mujoco.Physics:
+        if id(model) not in self._physics:
+            vis = model.vis.global_
+            vis.offwidth, vis.offheight = max(vis.offwidth, DRONE_W, THIRD_W), max(vis.offheight, HEIGHT)
+            self._physics[id(model)] = dm_mujoco.Physics.from_model(wrapper.MjModel(model))
+        return self._physics[id(model)]
+
     def frame(self) -> np.ndarray:
-        b, data = self.backend, self.backend.data
-        b.renderer.frame_billboard(data)  # the billboard faces the drone camera, shows the current face
-        self.physics.data.qpos[:], self.physics.data.qvel[:] = data.qpos, data.qvel
-        self.physics.forward()
-        bb = b.scene.billboard_geom
+        model, data, billboard = self.backend.drawn()
+        physics = self.physics(model)
+        physics.data.qpos[:], physics.data.qvel[:] = data.qpos, data.qvel
+        physics.forward()
+        bb = self.backend.scene.billboard_geom
 
         def face_the_camera(physics, scene):  # forward() put the billboard back in its body frame
+            if not billboard:
+                scene.nlight = 1  # as in the observation: a live head is lit by the headlight alone
+                return
             for i in range(scene.ngeom):
                 g = scene.geoms[i]
                 if g.objtype == _GEOM and g.objid == bb:
@@ -51,12 +59,13 @@ class SceneCamera:
 
         # The env's own renderer made its GL context current since; dm_control believes its context still is
         # (it caches that per thread) and would draw into the wrong one: make it current for real.
-        gl = self.physics.contexts.gl
+        gl = physics.contexts.gl
         with gl.make_current() as ctx:
             ctx.call(gl._platform_make_current)
-        drone = self.physics.render(HEIGHT, DRONE_W, camera_id="gimbal", scene_option=self.drone_view,
-                                    scene_callback=face_the_camera)
-        third = self.physics.render(HEIGHT, THIRD_W, camera_id="third_person", scene_callback=face_the_camera)
+        drone = physics.render(HEIGHT, DRONE_W, camera_id="gimbal", scene_option=self.drone_view,
+                               scene_callback=face_the_camera)
+        third = physics.render(HEIGHT, THIRD_W, camera_id="third_person",
+                               scene_callback=face_the_camera if billboard else None)
         return np.concatenate([drone, third], axis=1)
 
 

@@ -64,6 +64,13 @@ class MujocoBackend:
         """Larger RGB uint8 view: the drone camera beside a third-person camera."""
         return self.renderer.view(self.data)
 
+    def drawn(self) -> tuple[mujoco.MjModel, mujoco.MjData, bool]:
+        """What a tool that draws the scene itself (a video) must draw now: the model and data the
+        observation comes from, and whether that is the flown model with its billboard (live heads are drawn
+        from a render model of their own, synced to the flown state)."""
+        model, data = self.renderer.drawn(self.data)
+        return model, data, model is self.scene.model
+
     def close(self) -> None:
         self.renderer.close()
 
