@@ -205,8 +205,12 @@ def test_keras_hdf5_with_nan_is_refused(poison, tmp_path):
 
 
 def test_onnx_with_non_finite_initializer_is_refused(tmp_path):
-    onnx = pytest.importorskip("onnx")
-    pytest.importorskip("onnxruntime")
+    if os.environ.get("CI") == "true":  # CI installs the deploy extra: there a missing one fails
+        import onnx
+        import onnxruntime  # noqa: F401
+    else:
+        onnx = pytest.importorskip("onnx")
+        pytest.importorskip("onnxruntime")
     from onnx import numpy_helper
 
     from mjfrontal.deploy import OnnxAgent, export_onnx

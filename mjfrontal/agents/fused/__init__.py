@@ -50,6 +50,11 @@ def _compiler() -> tuple[str, str]:
     compiler = os.environ.get("CXX") or shutil.which("g++") or shutil.which("c++") or shutil.which("clang++")
     if compiler is None:
         raise KernelBuildError("no C++ compiler found (set $CXX, or install g++)")
+    return compiler, compiler_version(compiler)
+
+
+def compiler_version(compiler: str) -> str:
+    """``compiler --version``'s output (part of every kernel cache key)."""
     try:
         result = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60,
                                 check=False)
@@ -57,7 +62,7 @@ def _compiler() -> tuple[str, str]:
         raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
     if result.returncode != 0:
         raise KernelBuildError(f"{compiler} --version failed:\n{result.stderr[-2000:]}")
-    return compiler, result.stdout
+    return result.stdout
 
 
 def build(cache_dir: str | os.PathLike | None = None) -> Path:

@@ -11,13 +11,12 @@ from __future__ import annotations
 import hashlib
 import os
 import shutil
-import subprocess
 from pathlib import Path
 
 import torch
 
 from ...data.cache import cache_root, ensure
-from . import FLAGS, SOURCE, KernelBuildError, _cpu_flags, once
+from . import FLAGS, SOURCE, KernelBuildError, _cpu_flags, compiler_version, once
 
 UPDATE_SOURCE = SOURCE.with_name("update.cpp")
 # block.cpp's flags (its kernels must round as the ctypes library's do); the extension adds its own PIC/shared.
@@ -28,11 +27,7 @@ LIBRARY = "mjfrontal_update.so"
 def build_dir(cache_dir: str | os.PathLike | None = None) -> Path:
     """The cache folder of the extension for these sources, flags, compiler (and its version), torch and CPU."""
     compiler = os.environ.get("CXX", "c++")  # what cpp_extension compiles with
-    try:
-        version = subprocess.run([compiler, "--version"], capture_output=True, text=True, timeout=60,
-                                 check=False).stdout
-    except (OSError, subprocess.TimeoutExpired) as e:
-        raise KernelBuildError(f"cannot run the C++ compiler {compiler!r}: {e}") from e
+    version = compiler_version(compiler)
     key = hashlib.sha256(b"\0".join([UPDATE_SOURCE.read_bytes(), SOURCE.read_bytes(), " ".join(CFLAGS).encode(),
                                      compiler.encode(), version.encode(), torch.__version__.encode(),
                                      _cpu_flags().encode()])).hexdigest()[:16]
