@@ -7,8 +7,7 @@ import argparse
 import math
 
 from .envs.base import check_target
-
-SEED_MAX = 2**32 - 1  # numpy's RandomState (the protocol's starts) and Gymnasium's seeding take [0, 2**32)
+from .fields import SEED_MAX
 
 
 def _parsed(text: str, convert, ok, expected: str):

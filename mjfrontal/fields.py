@@ -14,7 +14,8 @@ NON_NEGATIVE: Rule = (">= 0", lambda v: v >= 0)
 AT_LEAST_1: Rule = (">= 1", lambda v: v >= 1)
 UNIT: Rule = ("in [0, 1]", lambda v: 0 <= v <= 1)
 DISCOUNT: Rule = ("in (0, 1]", lambda v: 0 < v <= 1)
-SEED: Rule = (f"in [0, {2**32 - 1}]", lambda v: 0 <= v <= 2**32 - 1)  # numpy's RandomState and Gymnasium
+SEED_MAX = 2**32 - 1  # numpy's RandomState (the protocol's starts) and Gymnasium's seeding take [0, 2**32)
+SEED: Rule = (f"in [0, {SEED_MAX}]", lambda v: 0 <= v <= SEED_MAX)
 
 
 def number_faults(config, rules: dict[str, Rule]) -> list[str]:
