@@ -21,7 +21,7 @@ def test_default_without_hpid_is_synthetic(synthetic_faces, cache_dir, monkeypat
 
 def test_live_heads_are_seen_at_the_exact_pose(synthetic_faces):
     env = FrontalShotContinuousEnv(faces=synthetic_faces, backend="mujoco")
-    assert env.backend.scene.live_geoms is not None
+    assert env.backend.scene.live_heads is not None
     frames = {}
     for pan in (-90.0, 0.0, 3.0, 90.0):
         frames[pan], _ = env.reset(options={"series": 6, "tilt": 0.0, "pan": pan})

@@ -65,11 +65,6 @@ class Scene:
     billboard_off: np.ndarray  # (3,) mesh frame origin in the billboard frame
     live_heads: LiveHeads | None = None  # live heads: each series' render model, compiled on first use
 
-    @property
-    def live_geoms(self) -> LiveHeads | None:
-        """The live heads (None on the billboard): the name callers have tested for live heads by."""
-        return self.live_heads
-
 
 def _atlas(series_faces: np.ndarray) -> np.ndarray:
     """(7, 13, 64, 64, 3) -> one (7*64, 13*64, 3) image, tilt rows top to bottom, pan columns left to right."""
