@@ -31,7 +31,8 @@ from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
 from mjfrontal.training import CheckpointError, DQNConfig, get_preset, train_dqn
 from mjfrontal.training.checkpoint import load_checkpoint
 from mjfrontal.training.dqn import make_env, make_model
-from mjfrontal.training.ppo import PPO_PRESETS, PPOConfig, load_trunk, make_ppo, make_vec_env, train_ppo
+from mjfrontal.agents.trunk import load_trunk
+from mjfrontal.training.ppo import PPO_PRESETS, PPOConfig, make_ppo, make_vec_env, train_ppo
 from mjfrontal.training.weights import save_qnet
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -3,6 +3,10 @@ report its mean absolute error on the test persons, and run its controller throu
 
     python training/train_pose_regressor.py --hpid ../shared/hpid --out runs/pose_hpid.safetensors
     python training/train_pose_regressor.py --dataset synthetic --out runs/pose_synthetic.safetensors
+    python training/train_pose_regressor.py --hpid ../shared/hpid --crop detector --out runs/pose_detector.safetensors
+
+With ``--crop detector`` the HPID's crops are taken at the face detector's boxes (train and test alike, the
+``--fallback`` rule where it finds no face), as ``mjfrontal evaluate --crop detector`` scores an agent.
 """
 import argparse
 import json
@@ -14,6 +18,8 @@ import torch
 from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, pose_errors, save_pose_net, train_pose_regressor
 from mjfrontal.cli import count, non_negative, seed
 from mjfrontal.data import load_faces
+from mjfrontal.data.detected import FALLBACKS
+from mjfrontal.data.hpid import CROPS, load_hpid
 from mjfrontal.data.sources import DATASETS
 from mjfrontal.envs.backends import BACKENDS
 from mjfrontal.evaluation import as_dicts, evaluate, markdown_table
@@ -29,6 +35,10 @@ def main(argv=None) -> int:
     parser.add_argument("--dataset", choices=DATASETS, default=None,
                         help="default: hpid when --hpid / $MJFRONTAL_HPID is set, else synthetic")
     parser.add_argument("--hpid", default=None)
+    parser.add_argument("--crop", choices=CROPS, default="annotated",
+                        help="the HPID's crops: at the annotated boxes (the paper's) or the face detector's")
+    parser.add_argument("--fallback", choices=FALLBACKS, default="keep",
+                        help="with --crop detector, where no face is found (default: keep the nearest box)")
     parser.add_argument("--out", default="runs/pose_regressor.safetensors")
     parser.add_argument("--backend", choices=BACKENDS, default="lookup",
                         help="backend of the protocol run (default lookup: the images the regressor was fit on)")
@@ -43,7 +53,12 @@ def main(argv=None) -> int:
     torch.set_num_threads(2)
     try:
         cfg = PoseConfig(**{f.name: getattr(args, f.name) for f in fields(PoseConfig)})
-        faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+        if args.crop == "annotated":
+            faces = load_faces(hpid=args.hpid, dataset=args.dataset)
+        elif args.dataset not in (None, "hpid"):
+            raise ValueError(f"--crop detector crops the HPID's frames; not --dataset {args.dataset}")
+        else:
+            faces = load_hpid(args.hpid, crop="detector", fallback=args.fallback)
     except (ValueError, FileNotFoundError) as exc:
         print(f"{parser.prog}: error: {exc}", file=sys.stderr)
         return 2

@@ -57,6 +57,7 @@ class FastTableIExtractor(TableIExtractor):
         self.native = False  # greedy actions through cpp_update.q_values (FastDoubleDQN sets it)
         self.use_kernels = kernels.available()  # tried once per process
         self.cache_folded = False
+        self.frozen = False  # the convolutions fixed (FastDoubleDQN.freeze_features)
         self._folded = {}  # (dtype, s2d) -> weights
 
     @property
@@ -79,7 +80,10 @@ class FastTableIExtractor(TableIExtractor):
         return obs.contiguous(memory_format=torch.channels_last).to(self.dtype).mul_(1 / 255)
 
     def train_features(self, x: torch.Tensor) -> torch.Tensor:
-        """Training mode: batch statistics, running statistics updated (``x`` from forward or prepare)."""
+        """Training mode: batch statistics, running statistics updated (``x`` from forward or prepare).
+        With ``frozen`` convolutions, they run as in inference and only the dense layers see gradients."""
+        if self.frozen:
+            return self._dense(self.conv_maps(x))
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             for i, (conv, bn, relu, pool) in enumerate(self.blocks):
                 if i == 0 and _is_s2d(x):
@@ -94,12 +98,17 @@ class FastTableIExtractor(TableIExtractor):
         """Inference mode whatever the module's mode: running statistics, folded into the convs
         (``folded``: weights from :meth:`folded_weights`, e.g. taken before a training forward moved the
         running statistics, as when another thread trains meanwhile)."""
+        return self._dense(self.conv_maps(x, folded))
+
+    @torch.no_grad()
+    def conv_maps(self, x: torch.Tensor, folded: list | None = None) -> torch.Tensor:
+        """The conv blocks in inference mode (see :meth:`inference`): the last block's maps."""
         pool_relu = kernels.pool_relu if self.use_kernels else _pool_relu
         if folded is None:
             folded = self.folded_weights(s2d=_is_s2d(x))
         for (weight, bias), (conv, _, _, _) in zip(folded, self.blocks):
             x = pool_relu(F.conv2d(x, weight, bias, 1 if weight.shape[1] == 12 else conv.stride))
-        return self._dense(x)
+        return x
 
     def _dense(self, x: torch.Tensor) -> torch.Tensor:
         return self.hidden(flatten_maps(x))
@@ -270,6 +279,15 @@ class FastDoubleDQN(DoubleDQN):
         n = self.replay_buffer.buffer_size
         self._tq = torch.zeros(n, int(self.action_space.n))
         self._tq_valid = np.zeros(n, dtype=bool)
+
+    def freeze_features(self) -> None:
+        """Fix the online network's convolutions and their batch norm statistics (as after a trunk taken from
+        a pose regressor): the update trains the dense layers only. Not with ``fused`` or ``native``."""
+        if self.fused or self.native:
+            raise ValueError("frozen convolutions need fused=False and native=False")
+        extractor = self.q_net.features_extractor
+        extractor.features.requires_grad_(False)
+        extractor.frozen = True
 
     def invalidate_caches(self, online: bool = True, target: bool = True) -> None:
         """Forget what was computed from a network's weights: call after they change (the optimizer step,

@@ -55,6 +55,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--select-on", choices=("train", "test"),
                         help="the split whose mean reward picks best.safetensors (default: train, as the paper; "
                              "test, the held-out procedural persons, for --dataset sim2real)")
+    parser.add_argument("--init-from", metavar="PATH.safetensors",
+                        help="start the convolutions and hidden dense layers from a Table I network we trained "
+                             "(e.g. a pose regressor)")
+    parser.add_argument("--freeze-features", action=argparse.BooleanOptionalAction, default=None,
+                        help="keep the convolutions fixed (with --init-from), training the dense layers only")
     parser.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache (default ~/.cache/mjfrontal)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default runs/dqn-<preset>)")
     parser.add_argument("--resume", action="store_true",
@@ -72,7 +77,7 @@ SIM2REAL_SHIFT = 4  # DrQ's shift on the sim-to-real set: held-out procedural re
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
              "backend": "backend", "seed": "seed", "target": "target", "threads": "torch_threads", "bf16": "bf16",
              "fused": "fused", "td_thread": "td_thread", "native": "native", "select_on": "select_on",
-             "augment_shift": "augment_shift"}
+             "augment_shift": "augment_shift", "init_from": "init_from", "freeze_features": "freeze_features"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:

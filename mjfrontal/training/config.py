@@ -72,6 +72,11 @@ class DQNConfig:
     # DrQ's random shift of the online estimate's observations by up to this many pixels, targets clean
     # (SVEA; agents/augment.py); 0: none, as the paper
     augment_shift: int = 0
+    # Start the convolutions and the 128-64 dense layers from a Table I network we trained (a pose regressor,
+    # a DQN or a continuous agent .safetensors; agents.trunk); None: from scratch. freeze_features: keep its
+    # convolutions (and their batch norm statistics) fixed, training the dense layers only
+    init_from: str | None = None
+    freeze_features: bool = False
     keep_checkpoints: int = 2  # full checkpoints (with the replay buffer) kept; weights files are all kept
     # Environment
     backend: str = "lookup"
@@ -112,6 +117,12 @@ class DQNConfig:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
         if isinstance(self.augment_shift, int) and not 0 <= self.augment_shift <= 16:
             bad.append(f"augment_shift={self.augment_shift!r} (expected [0, 16] pixels)")
+        if not isinstance(self.freeze_features, bool):
+            bad.append(f"freeze_features={self.freeze_features!r} (expected True or False)")
+        if self.freeze_features is True and (self.fused or self.native):
+            bad.append("freeze_features=True with fused or native (frozen convolutions run unfused)")
+        if self.init_from is not None and not isinstance(self.init_from, str):
+            bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
         if self.select_on not in ("train", "test"):
             bad.append(f"select_on={self.select_on!r} (expected 'train' or 'test')")
         if bad:
@@ -137,9 +148,10 @@ class DQNConfig:
             torch_threads=self.torch_threads or 1,
             target_cache=(self.buffer_size <= 16 * self.target_update_interval if self.target_cache is None
                           else self.target_cache),
-            fused=accel.kernels_available() if self.fused is None else self.fused)
+            fused=(accel.kernels_available() and not self.freeze_features) if self.fused is None else self.fused)
         if resolved.native is None:
-            native = not resolved.augment_shift and accel.native_default(resolved.fused, resolved.target_cache)
+            native = (not (resolved.augment_shift or resolved.freeze_features)
+                      and accel.native_default(resolved.fused, resolved.target_cache))
             resolved = resolved.replace(native=native)
         return resolved
 

@@ -32,6 +32,7 @@ from ..agents.augment import RandomShift
 from ..agents.fast_dqn import FastDoubleDQN, fast_policy_kwargs
 from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
+from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, torch_threads
@@ -72,6 +73,12 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
     for module in model.policy.modules():
         if isinstance(module, nn.BatchNorm2d):
             module.momentum = config.bn_momentum
+    if config.init_from:
+        load_trunk(model.q_net.features_extractor, config.init_from)
+        model.q_net_target.load_state_dict(model.q_net.state_dict())
+        model.invalidate_caches()
+    if config.freeze_features:
+        model.freeze_features()
     return model
 
 
@@ -227,6 +234,8 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
         ckpt = latest_checkpoint(out_dir)
     elif (out_dir / "config.json").exists() or list_checkpoints(out_dir):
         raise FileExistsError(f"{out_dir} already holds a run: resume it (--resume) or choose another folder")
+    if config.init_from:
+        trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in (out_dir / "checkpoints").glob(".tmp-*"):
         shutil.rmtree(stale, ignore_errors=True)  # left by a killed run

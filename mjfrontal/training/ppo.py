@@ -31,18 +31,16 @@ from tqdm.auto import tqdm
 
 from ..agents.fast_dqn import FastTableIExtractor as TableIExtractor  # bf16, channels-last, folded inference
 from ..agents.network import standalone_net
-from ..agents.pose import FORMAT as POSE_FORMAT
-from ..agents.rates import FORMAT as RATES_FORMAT, RateAgent, save_rate_net
-from ..agents.weights import WeightsError, load_tensors, read_metadata
+from ..agents.rates import RateAgent, save_rate_net
+from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
+from ..envs.base import check_randomize
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
 from .logs import CsvTable
-from .weights import FORMAT as QNET_FORMAT
 
-TRUNK_FORMATS = (QNET_FORMAT, POSE_FORMAT, RATES_FORMAT)
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
                "test_reward", "test_tilt", "test_pan", "test_sign_changes", "test_reversals")
 
@@ -54,7 +52,7 @@ PPO_NUMBER_RULES = {
                      "eval_every", "eval_episodes", "eval_steps", "torch_threads"), AT_LEAST_1),
     **dict.fromkeys(("learning_rate", "clip_range", "max_grad_norm"), POSITIVE),
     **dict.fromkeys(("vf_coef", "head_speed"), NON_NEGATIVE),
-    "gamma": DISCOUNT, "gae_lambda": UNIT, "seed": SEED, "eval_seed": SEED,
+    "gamma": DISCOUNT, "gae_lambda": UNIT, "randomize": UNIT, "seed": SEED, "eval_seed": SEED,
 }
 
 
@@ -79,6 +77,9 @@ class PPOConfig:
     reward: str = "paper"
     head_motion: str | None = None  # train on a moving subject (see the env's head_motion)
     head_speed: float = 5.0
+    # Domain randomisation of the live heads' render in the training envs (the env's randomize: a strength in
+    # [0, 1], 0 off); the evaluations see the plain render
+    randomize: float = 0.0
     # Start the trunk (convolutions and the 128-64 dense layers) from another Table I network we trained
     # (a DQN, a pose regressor or a continuous agent .safetensors); None: from scratch
     init_from: str | None = None
@@ -116,7 +117,7 @@ def make_vec_env(config: PPOConfig, faces) -> VecTransposeImage:
         return lambda: Monitor(FrontalShotContinuousEnv(
             faces=faces, split="train", backend=config.backend, reward=config.reward,
             max_episode_steps=config.max_episode_steps, head_motion=config.head_motion,
-            head_speed=config.head_speed))
+            head_speed=config.head_speed, randomize=config.randomize))
 
     return VecTransposeImage(DummyVecEnv([make(i) for i in range(config.n_envs)]))
 
@@ -133,22 +134,6 @@ def make_ppo(config: PPOConfig, env) -> PPO:
     model.policy.to(memory_format=torch.channels_last)
     model.policy.features_extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
     return model
-
-
-def trunk_tensors(path: str | os.PathLike) -> dict[str, torch.Tensor]:
-    """The tensors of a trained Table I network file to start a trunk from: one of TRUNK_FORMATS, all finite."""
-    fmt = read_metadata(path).get("format")
-    if fmt not in TRUNK_FORMATS:
-        raise WeightsError(f"{path}: cannot start a trunk from format {fmt!r} (expected one of {TRUNK_FORMATS})")
-    return load_tensors(path)
-
-
-def load_trunk(extractor: TableIExtractor, path: str | os.PathLike) -> None:
-    """Copy the convolutions and hidden dense layers of a trained Table I network file into ``extractor``."""
-    state = trunk_tensors(path)
-    extractor.features.load_state_dict({k[len("features."):]: v for k, v in state.items() if k.startswith("features.")})
-    extractor.hidden.load_state_dict({k[len("head."):]: v for k, v in state.items()
-                                      if k.startswith(("head.0.", "head.2."))})
 
 
 class _Progress(BaseCallback):
@@ -222,6 +207,7 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         raise FileExistsError(f"{out} already holds a run: choose another folder")
     if config.init_from:
         trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
+    check_randomize(config.randomize, config.backend, faces)  # and so does randomisation without live heads
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     started = time.perf_counter()

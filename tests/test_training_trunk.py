@@ -1,0 +1,76 @@
+"""A DQN whose trunk starts from another network we trained (a pose regressor), its convolutions frozen or not."""
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from mjfrontal.agents.network import TableINet
+from mjfrontal.agents.pose import preprocess, save_pose_net
+from mjfrontal.agents.trunk import trunk_tensors
+from mjfrontal.agents.weights import WeightsError
+from mjfrontal.training import get_preset
+from mjfrontal.training.cli import build_parser, config_from_args
+from mjfrontal.training.dqn import train_dqn
+
+pytestmark = pytest.mark.usefixtures("one_thread")
+
+
+def _pose_file(tmp_path):
+    torch.manual_seed(3)
+    net = TableINet(n_outputs=2)
+    for bn in (m for m in net.modules() if isinstance(m, torch.nn.BatchNorm2d)):  # non-trivial statistics
+        bn.running_mean.uniform_(-0.2, 0.2)
+        bn.running_var.uniform_(0.5, 2.0)
+    return net.eval(), save_pose_net(net, tmp_path / "pose.safetensors")
+
+
+def test_a_pose_trunk_computes_the_regressors_function_on_the_dqns_input(tmp_path):
+    net, path = _pose_file(tmp_path)
+    images = torch.randint(0, 256, (4, 64, 64, 3), dtype=torch.uint8)
+    folded = TableINet(n_outputs=2)
+    folded.load_state_dict(trunk_tensors(path))
+    with torch.no_grad():  # the regressor on RGB / 255 - 0.5, its trunk on the agents' RGB / 255
+        theirs = net(preprocess(images))
+        mine = folded.eval()(images.permute(0, 3, 1, 2).float() / 255)
+    torch.testing.assert_close(mine, theirs, rtol=1e-5, atol=1e-5)
+    assert not torch.equal(trunk_tensors(path)["features.0.bias"], net.features[0].bias)
+
+
+def test_frozen_convolutions_stay_and_the_dense_layers_learn(tmp_path, billboard_faces):
+    _, path = _pose_file(tmp_path)
+    config = get_preset("smoke", init_from=str(path), freeze_features=True, total_steps=300, eval_every=300,
+                        eval_episodes=4)
+    train_dqn(config, billboard_faces, tmp_path / "run", progress=False)
+    start = trunk_tensors(path)
+    end = load_file(str(tmp_path / "run" / "weights" / "step_0000300.safetensors"))
+    first = load_file(str(tmp_path / "run" / "weights" / "step_0000000.safetensors"))
+    for name in start:
+        if name.startswith("features."):  # weights and batch norm statistics alike
+            assert torch.equal(end[name], start[name]), name
+        elif name.startswith(("head.0.", "head.2.")):
+            assert torch.equal(first[name], start[name]) and not torch.equal(end[name], start[name]), name
+
+
+def test_the_same_run_trained_twice_is_the_same_bit_for_bit(tmp_path, billboard_faces):
+    _, path = _pose_file(tmp_path)
+    config = get_preset("smoke", init_from=str(path), total_steps=200, eval_every=200, eval_episodes=4)
+    runs = [train_dqn(config, billboard_faces, tmp_path / f"run{i}", progress=False) for i in range(2)]
+    assert runs[0]["table3"] == runs[1]["table3"]
+    a, b = (load_file(str(tmp_path / f"run{i}" / "weights" / "step_0000200.safetensors")) for i in range(2))
+    assert all(torch.equal(a[k], b[k]) for k in a)
+
+
+def test_bad_trunk_settings_are_refused_before_a_run_folder_is_written(tmp_path, billboard_faces):
+    with pytest.raises(ValueError, match="freeze_features=True with fused"):
+        get_preset("smoke", freeze_features=True, fused=True)
+    assert get_preset("paper", freeze_features=True).resolved().fused is False  # auto: off when frozen
+    assert get_preset("smoke", freeze_features=True).resolved().native is False
+    with pytest.raises(ValueError, match="freeze_features"):
+        get_preset("smoke", freeze_features="yes")
+    not_weights = tmp_path / "notes.safetensors"
+    not_weights.write_bytes(b"not a safetensors file")
+    with pytest.raises(WeightsError, match="notes.safetensors"):
+        train_dqn(get_preset("smoke", init_from=str(not_weights)), billboard_faces, tmp_path / "run", progress=False)
+    assert not (tmp_path / "run").exists()
+    args = build_parser().parse_args(["--dataset", "synthetic", "--init-from", "x.safetensors", "--freeze-features"])
+    config = config_from_args(args)
+    assert config.init_from == "x.safetensors" and config.freeze_features is True
