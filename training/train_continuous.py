@@ -26,6 +26,9 @@ def main(argv=None) -> int:
     parser.add_argument("--backend", choices=BACKENDS)
     parser.add_argument("--head-motion", choices=("turn", "random_walk"), help="train on a moving subject")
     parser.add_argument("--head-speed", type=non_negative, metavar="DEG", help="degrees per step of the head's motion")
+    parser.add_argument("--randomize", type=float, metavar="STRENGTH",
+                        help="domain randomisation of the live heads' render in training, a strength in [0, 1] "
+                             "(lamps, head colours, wall, camera, blur, noise, JPEG; drawn per episode); default 0")
     parser.add_argument("--init-from", metavar="PATH.safetensors",
                         help="start the trunk from a Table I network we trained (e.g. the shipped DQN)")
     parser.add_argument("--seed", type=seed)
@@ -38,7 +41,8 @@ def main(argv=None) -> int:
     overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
                                    "eval_episodes": args.eval_episodes, "backend": args.backend,
                                    "head_motion": args.head_motion, "head_speed": args.head_speed,
-                                   "init_from": args.init_from, "seed": args.seed}.items() if v is not None}
+                                   "randomize": args.randomize, "init_from": args.init_from,
+                                   "seed": args.seed}.items() if v is not None}
     try:
         config = PPO_PRESETS[args.preset].replace(**overrides)
         faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir, progress=args.progress)

@@ -103,6 +103,11 @@ class FrontalShotBase(gym.Env):
       bias, per-frame jitter) standard deviations in degrees, each in [0, 30]
     - `render_mode` = `None`: `None` or `"rgb_array"` (the drone camera beside a third-person view, pose and action
       written on it)
+    - `randomize` = `0`: domain randomisation of the live 3D heads' render (mujoco backend, a FaceSet with
+      `heads`, the annotated crop), a strength in [0, 1] (`True` is 1, `False` 0, off): each episode draws its
+      look at reset from the env's generator (lamps, head colours, wall, camera roll, aim and zoom, and the
+      frames' colour response, blur, noise and JPEG; :mod:`mjfrontal.sim.look`), after its start pose, so a seed
+      gives the same start with it on or off and the same episode bit for bit; off draws nothing
 
     A moving subject:
 
@@ -137,6 +142,7 @@ class FrontalShotBase(gym.Env):
                  # what the drone sees: the backend and where its 64 x 64 crop comes from
                  backend: str = "mujoco", crop: str = "annotated", fallback: str = "keep",
                  aim_error: tuple[float, float] = AIM_ERROR, render_mode: str | None = None,
+                 randomize: float = 0.0,
                  # a moving subject
                  head_motion: str | None = None, head_speed: float = 5.0,
                  head_limits: tuple[float, float] = (20.0, 45.0)):
@@ -156,6 +162,7 @@ class FrontalShotBase(gym.Env):
         self.motion = None if head_motion is None else HeadMotion(head_motion, head_speed, *head_limits)
         self.backend: Backend = make_backend(backend, self.faces)
         self.crop_mode, self.crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
+        self.randomize = check_randomize(randomize, backend, self.faces, crop)
         self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
         self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
         self.drone_tilt, self.drone_pan, self.head_tilt, self.head_pan = 0.0, 0.0, 0.0, 0.0
@@ -203,6 +210,10 @@ class FrontalShotBase(gym.Env):
         if not 0 <= series < self.faces.n_series:
             raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")
         self.series, self.steps, self.last_action = int(series), 0, "none"
+        if self.randomize:
+            from ..sim.look import draw_look  # the mujoco backend's own: imports MuJoCo only when asked for
+
+            self.backend.set_look(draw_look(self.np_random, self.randomize))
         self.backend.reset(self.series, float(tilt), float(pan))
         self.head_tilt, self.head_pan = (0.0, 0.0) if self.motion is None else self.motion.reset(self.np_random)
         self.backend.set_head(self.head_tilt, self.head_pan)
@@ -248,6 +259,17 @@ class FrontalShotBase(gym.Env):
 
     def close(self) -> None:
         self.backend.close()
+
+
+def check_randomize(randomize, backend_name: str, faces: FaceSet, crop: str = "annotated") -> float:
+    """The checked randomisation strength: 0 (off) or in (0, 1], only where the live heads are rendered."""
+    strength = float(randomize) if isinstance(randomize, (bool, np.bool_)) else check_real(
+        randomize, "randomize", (0.0, 1.0))
+    if strength and (backend_name != "mujoco" or faces.heads is None or crop != "annotated"):
+        raise ValueError(f"randomize={randomize!r} randomises the live 3D heads' render: it needs backend='mujoco', "
+                         f"a FaceSet with heads (dataset='synthetic') and crop='annotated'; got backend="
+                         f"{backend_name!r}, {'heads' if faces.heads is not None else 'no heads'}, crop={crop!r}")
+    return strength
 
 
 def _detector_crop(crop: str, backend_name: str, backend: Backend, fallback: str, aim_error) -> DetectorCrop | None:

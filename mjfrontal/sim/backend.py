@@ -44,6 +44,10 @@ class MujocoBackend:
         self.flight.place(tilt, pan)
         self.renderer.series = int(series)
 
+    def set_look(self, look) -> None:
+        """Randomise the live heads' render with a :class:`~mjfrontal.sim.look.Look` (None: the plain render)."""
+        self.renderer.set_look(look)
+
     def move_to(self, tilt: float, pan: float) -> dict:
         """Fly along the sphere to (tilt, pan); returns the flight metrics (see mjfrontal.sim.flight)."""
         return self.flight.move_to(tilt, pan)

@@ -8,7 +8,9 @@ head frame, it is turned to face the camera, and with ``auto_zoom`` the field of
 so that the billboard exactly fills the frame.
 
 Live heads: the head of each series is drawn from its own render model (``Scene.live_heads``), made on its
-first frame with its own renderers; each frame copies the flown state into it first (:meth:`FaceRenderer._live`).
+first frame with its own renderers; each frame copies the flown state into it first (:meth:`FaceRenderer._target`).
+A look (:mod:`mjfrontal.sim.look`, ``set_look``) randomises the live render: the render model's head colours and
+wall, the scene's lamps after each update_scene, the camera's frame and zoom, and the observation's image effects.
 
 Which OpenGL backend is used is MuJoCo's choice from $MUJOCO_GL (egl, osmesa, glfw), read when mujoco is
 first imported; mjfrontal.sim defaults it to egl.
@@ -23,11 +25,13 @@ import weakref
 import mujoco
 import numpy as np
 
+from .look import Look
 from .orbit import PANS, nearest_grid_index
 from .params import SimParams
 from .scene import Scene
 
 _OBS_GROUP = 1  # the billboard's geom group (see assets/scene.xml)
+_SKIN, _HAIR = ("skin", "skin_dark", "lips"), ("hair", "brow", "beard")  # a live head's material parts
 _OFF_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION, mujoco.mjtRndFlag.mjRND_SKYBOX,
               mujoco.mjtRndFlag.mjRND_FOG, mujoco.mjtRndFlag.mjRND_HAZE)
 
@@ -98,7 +102,16 @@ class FaceRenderer:
         self._open = True
         self.series = 0  # the series shown: its atlas on the billboard, or (live heads) its head
         self.cell = (0, 0)
+        self.look: Look | None = None
+        self._frames = None
         _OPEN.add(self)
+
+    def set_look(self, look: Look | None) -> None:
+        """Randomise the live render with ``look`` from the next frame on (None: the plain render). Its image
+        effects' noise restarts from the look's seed."""
+        if look is not None and self._billboard is not None:
+            raise ValueError("a look randomises the live 3D heads' render; this scene shows the face billboard")
+        self.look, self._frames = look, None if look is None else look.frames()
 
     def _target(self, data: mujoco.MjData) -> tuple[_Target, mujoco.MjData]:
         """What to draw now and the data to draw it at: the scene's model at ``data`` (billboard); the current
@@ -111,13 +124,18 @@ class FaceRenderer:
             t = self._live_targets[self.series] = _Target(model, mujoco.MjData(model),
                                                           _renderer(model, self.params.obs_size))
             t.obs.scene.flags[mujoco.mjtRndFlag.mjRND_SKYBOX] = self._wall
+            t.keep_plain(f"live{self.series}_")
+        if t.look is not self.look:
+            t.dress(self.look)
         m, rm, rd = self.scene.model, t.model, t.data
         head, cam = self.scene.head_body, self.scene.gimbal_cam
         rd.qpos[:] = data.qpos
         rm.body_quat[head] = m.body_quat[head]
-        rm.cam_fovy[cam] = m.cam_fovy[cam]
+        rm.cam_fovy[cam] = m.cam_fovy[cam] if self.look is None else m.cam_fovy[cam] * self.look.fov_gain
         mujoco.mj_kinematics(rm, rd)
         mujoco.mj_camlight(rm, rd)
+        if self.look is not None:  # rolled and re-aimed in its own frame
+            rd.cam_xmat[cam] = (rd.cam_xmat[cam].reshape(3, 3) @ self.look.camera).ravel()
         return t, rd
 
     def drawn(self, data: mujoco.MjData) -> tuple[mujoco.MjModel, mujoco.MjData]:
@@ -168,12 +186,33 @@ class FaceRenderer:
             raise RuntimeError("the renderer is closed")
         self.frame_billboard(data)
         target, data = self._target(data)
-        return self._render_face(target.obs, data, out)
+        frame = self._render_face(target.obs, data, out)
+        if self._frames is None:
+            return frame
+        if out is None:
+            return self._frames(frame)
+        out[...] = self._frames(frame)
+        return out
 
     def _render_face(self, renderer: mujoco.Renderer, data, out=None) -> np.ndarray:
         renderer.update_scene(data, self._gimbal, self._obs_opt)
         renderer.scene.nlight = self._nlight
+        if self.look is not None:
+            self._light(renderer.scene, data)
         return renderer.render(out=out)
+
+    def _light(self, scn: mujoco.MjvScene, data: mujoco.MjData) -> None:
+        """The look's lamps in the scene: the headlight (listed first) tinted, and its lamps, fixed to the camera."""
+        look, cam = self.look, self.scene.gimbal_cam
+        scn.lights[0].ambient[:], scn.lights[0].diffuse[:] = look.headlight
+        rot, pos = data.cam_xmat[cam].reshape(3, 3), data.cam_xpos[cam]
+        for i, (to_head, colour, specular) in enumerate(look.lamps, start=1):
+            light = scn.lights[i]
+            light.type, light.headlight, light.castshadow = mujoco.mjtLightType.mjLIGHT_DIRECTIONAL, 0, 0
+            light.pos[:], light.dir[:] = pos, rot @ to_head
+            light.ambient[:], light.diffuse[:], light.specular[:] = 0.0, colour, specular
+            light.attenuation[:], light.cutoff, light.exponent = (1.0, 0.0, 0.0), 180.0, 0.0
+        scn.nlight = 1 + len(look.lamps)
 
     def view(self, data: mujoco.MjData) -> np.ndarray:
         """(view_size, 2 view_size, 3) uint8: the drone camera (as the observation, larger) beside a lit
@@ -215,3 +254,32 @@ class _Target:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData | None, obs: mujoco.Renderer):
         self.model, self.data, self.obs, self.view = model, data, obs, None
+        self.look: Look | None = None  # the look its model is dressed in
+
+    def keep_plain(self, prefix: str) -> None:
+        """Remember the plain head colours and wall of a live head's model (materials named ``prefix + part``)."""
+        m = self.model
+        names = [mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_MATERIAL, i) or "" for i in range(m.nmat)]
+        self.skin = [i for i, n in enumerate(names) if n[len(prefix):] in _SKIN and n.startswith(prefix)]
+        self.hair = [i for i, n in enumerate(names) if n[len(prefix):] in _HAIR and n.startswith(prefix)]
+        self.head = [i for i, n in enumerate(names) if n.startswith(prefix)]
+        tex = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_TEXTURE, "live_wall")
+        size = m.tex_width[tex] * m.tex_height[tex] * m.tex_nchannel[tex]
+        self.wall_tex, self.wall = tex, slice(m.tex_adr[tex], m.tex_adr[tex] + size)
+        self.plain = m.mat_rgba.copy(), m.mat_specular.copy(), m.tex_data[self.wall].copy()
+
+    def dress(self, look: Look | None) -> None:
+        """Set the model's head colours and wall to ``look``'s (None: the plain ones) and upload the wall."""
+        m, (rgba, specular, wall) = self.model, self.plain
+        m.mat_rgba[:], m.mat_specular[:] = rgba, specular
+        if look is not None:
+            m.mat_rgba[self.skin, :3] = np.clip(rgba[self.skin, :3] * look.skin, 0, 1)
+            m.mat_rgba[self.hair, :3] = np.clip(rgba[self.hair, :3] * look.hair, 0, 1)
+            m.mat_specular[self.head] = np.clip(specular[self.head] * look.shine, 0, 1)
+            wall = look.wall.ravel()
+        m.tex_data[self.wall] = wall
+        for r in (self.obs, self.view):
+            if r is not None:  # a renderer's GL context holds its own copy of the textures
+                r._gl_context.make_current()  # mujoco.Renderer has no public upload of a changed texture
+                mujoco.mjr_uploadTexture(m, r._mjr_context, self.wall_tex)
+        self.look = look
