@@ -4,12 +4,17 @@ import csv
 
 import numpy as np
 import pytest
+import torch
+from safetensors.torch import load_file
 
 from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
-from mjfrontal.training.cli import build_parser, config_from_args, dataset_of
+from mjfrontal.agents.pose import PoseConfig
+from mjfrontal.agents.trunk import trunk_tensors
+from mjfrontal.training.cli import SIM2REAL_EVERY, SIM2REAL_STEPS, build_parser, config_from_args, dataset_of
 from mjfrontal.training.dqn import train_dqn
+from mjfrontal.training.trunk import pose_trunk
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -19,6 +24,11 @@ def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
     args = build_parser().parse_args([])
     config = config_from_args(args)
     assert dataset_of(args) == "sim2real" and config.select_on == "test" and config.augment_shift == 4
+    # its DQN starts from a pose regressor fit first (in run()), its convolutions frozen, for 37.5k steps
+    assert config.init_from is None and config.freeze == "convolutions"
+    assert (config.total_steps, config.eval_every) == (SIM2REAL_STEPS, SIM2REAL_EVERY) == (37_500, 12_500)
+    scratch = config_from_args(build_parser().parse_args(["--init-from", "none"]))  # the recipe from scratch
+    assert scratch.init_from is None and scratch.freeze == "none" and scratch.total_steps == 75_000
     args = build_parser().parse_args(["--dataset", "synthetic"])
     assert config_from_args(args).select_on == "train" and config_from_args(args).augment_shift == 0
     args = build_parser().parse_args(["--hpid", "/some/hpid"])  # a path alone: train on the real faces
@@ -44,3 +54,20 @@ def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, 
     best_weights = (tmp_path / "run" / "best.safetensors").read_bytes()
     assert best_weights == (tmp_path / "run" / "weights" / f"step_{int(best['step']):07d}.safetensors").read_bytes()
     assert np.isfinite([r["test_reward"] for r in table]).all()
+
+
+def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_dir):
+    faces = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+                           workers=1, progress=False)
+    path = pose_trunk(faces, tmp_path / "trunk.safetensors", PoseConfig(epochs=1), progress=False)
+    written = path.read_bytes()
+    assert pose_trunk(faces, path, PoseConfig(epochs=1, seed=5), progress=False).read_bytes() == written  # reused
+    config = get_preset("smoke", select_on="test", init_from=str(path), freeze="convolutions", total_steps=200,
+                        eval_every=200, eval_episodes=4)
+    train_dqn(config, faces, tmp_path / "run", progress=False)
+    first = load_file(str(tmp_path / "run" / "weights" / "step_0000200.safetensors"))
+    trunk = trunk_tensors(path)
+    assert all(torch.equal(first[k], v) for k, v in trunk.items() if k.startswith("features."))
+    path.write_bytes(written[:100])  # a truncated trunk is refused, naming the file
+    with pytest.raises(ValueError, match="trunk.safetensors"):
+        pose_trunk(faces, path, progress=False)

@@ -35,19 +35,20 @@ def test_a_pose_trunk_computes_the_regressors_function_on_the_dqns_input(tmp_pat
     assert not torch.equal(trunk_tensors(path)["features.0.bias"], net.features[0].bias)
 
 
-def test_frozen_convolutions_stay_and_the_dense_layers_learn(tmp_path, billboard_faces):
+@pytest.mark.parametrize("freeze", ["convolutions", "trunk"])
+def test_a_frozen_part_stays_and_the_rest_learns(tmp_path, billboard_faces, freeze):
     _, path = _pose_file(tmp_path)
-    config = get_preset("smoke", init_from=str(path), freeze_features=True, total_steps=300, eval_every=300,
-                        eval_episodes=4)
+    config = get_preset("smoke", init_from=str(path), freeze=freeze, total_steps=300, eval_every=300, eval_episodes=4)
     train_dqn(config, billboard_faces, tmp_path / "run", progress=False)
     start = trunk_tensors(path)
-    end = load_file(str(tmp_path / "run" / "weights" / "step_0000300.safetensors"))
-    first = load_file(str(tmp_path / "run" / "weights" / "step_0000000.safetensors"))
+    first, end = (load_file(str(tmp_path / "run" / "weights" / f"step_{s:07d}.safetensors")) for s in (0, 300))
+    fixed = ("features.",) if freeze == "convolutions" else ("features.", "head.0.", "head.2.")
     for name in start:
-        if name.startswith("features."):  # weights and batch norm statistics alike
+        if name.startswith(fixed):  # weights and batch norm statistics alike
             assert torch.equal(end[name], start[name]), name
         elif name.startswith(("head.0.", "head.2.")):
             assert torch.equal(first[name], start[name]) and not torch.equal(end[name], start[name]), name
+    assert not torch.equal(end["head.4.weight"], first["head.4.weight"])  # the Q head learns either way
 
 
 def test_the_same_run_trained_twice_is_the_same_bit_for_bit(tmp_path, billboard_faces):
@@ -60,17 +61,17 @@ def test_the_same_run_trained_twice_is_the_same_bit_for_bit(tmp_path, billboard_
 
 
 def test_bad_trunk_settings_are_refused_before_a_run_folder_is_written(tmp_path, billboard_faces):
-    with pytest.raises(ValueError, match="freeze_features=True with fused"):
-        get_preset("smoke", freeze_features=True, fused=True)
-    assert get_preset("paper", freeze_features=True).resolved().fused is False  # auto: off when frozen
-    assert get_preset("smoke", freeze_features=True).resolved().native is False
-    with pytest.raises(ValueError, match="freeze_features"):
-        get_preset("smoke", freeze_features="yes")
+    with pytest.raises(ValueError, match="freeze='trunk' with fused"):
+        get_preset("smoke", freeze="trunk", fused=True)
+    assert get_preset("paper", freeze="trunk").resolved().fused is False  # auto: off when frozen
+    assert get_preset("smoke", freeze="convolutions").resolved().native is False
+    with pytest.raises(ValueError, match="freeze='yes'"):
+        get_preset("smoke", freeze="yes")
     not_weights = tmp_path / "notes.safetensors"
     not_weights.write_bytes(b"not a safetensors file")
     with pytest.raises(WeightsError, match="notes.safetensors"):
         train_dqn(get_preset("smoke", init_from=str(not_weights)), billboard_faces, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
-    args = build_parser().parse_args(["--dataset", "synthetic", "--init-from", "x.safetensors", "--freeze-features"])
+    args = build_parser().parse_args(["--dataset", "synthetic", "--init-from", "x.safetensors", "--freeze", "trunk"])
     config = config_from_args(args)
-    assert config.init_from == "x.safetensors" and config.freeze_features is True
+    assert config.init_from == "x.safetensors" and config.freeze == "trunk"

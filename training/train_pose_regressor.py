@@ -43,6 +43,8 @@ def main(argv=None) -> int:
     parser.add_argument("--backend", choices=BACKENDS, default="lookup",
                         help="backend of the protocol run (default lookup: the images the regressor was fit on)")
     parser.add_argument("--episodes", type=count, default=500)
+    parser.add_argument("--threads", type=count, default=2, help="torch threads (the result depends on it: float "
+                                                                   "sums are ordered by the thread count)")
     for f in fields(PoseConfig):  # PoseConfig checks every value's range too
         flag = f"--{f.name.replace('_', '-')}"
         if isinstance(f.default, bool):
@@ -50,7 +52,7 @@ def main(argv=None) -> int:
         else:
             parser.add_argument(flag, type=FIELD_TYPES.get(f.name, type(f.default)), default=f.default)
     args = parser.parse_args(argv)
-    torch.set_num_threads(2)
+    torch.set_num_threads(args.threads)
     try:
         cfg = PoseConfig(**{f.name: getattr(args, f.name) for f in fields(PoseConfig)})
         if args.crop == "annotated":

@@ -31,6 +31,9 @@ from ..accel.optim import FusedRMSprop
 from .dqn import DoubleDQN, TableIExtractor, flatten_maps, table_i_policy_kwargs
 
 
+FREEZE = ("none", "convolutions", "trunk")  # what FastDoubleDQN.freeze can keep fixed
+
+
 class FastTableIExtractor(TableIExtractor):
     """:class:`TableIExtractor` computed faster, the same function (float rounding aside where said).
 
@@ -57,7 +60,7 @@ class FastTableIExtractor(TableIExtractor):
         self.native = False  # greedy actions through cpp_update.q_values (FastDoubleDQN sets it)
         self.use_kernels = kernels.available()  # tried once per process
         self.cache_folded = False
-        self.frozen = False  # the convolutions fixed (FastDoubleDQN.freeze_features)
+        self.frozen = "none"  # "convolutions" or "trunk" (with the hidden dense layers) fixed: FastDoubleDQN.freeze
         self._folded = {}  # (dtype, s2d) -> weights
 
     @property
@@ -81,9 +84,12 @@ class FastTableIExtractor(TableIExtractor):
 
     def train_features(self, x: torch.Tensor) -> torch.Tensor:
         """Training mode: batch statistics, running statistics updated (``x`` from forward or prepare).
-        With ``frozen`` convolutions, they run as in inference and only the dense layers see gradients."""
-        if self.frozen:
+        With ``frozen`` convolutions they run as in inference and only the dense layers see gradients; with a
+        frozen trunk the hidden dense layers too, and only the Q head is trained."""
+        if self.frozen == "convolutions":
             return self._dense(self.conv_maps(x))
+        if self.frozen == "trunk":
+            return self.inference(x)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
             for i, (conv, bn, relu, pool) in enumerate(self.blocks):
                 if i == 0 and _is_s2d(x):
@@ -280,14 +286,18 @@ class FastDoubleDQN(DoubleDQN):
         self._tq = torch.zeros(n, int(self.action_space.n))
         self._tq_valid = np.zeros(n, dtype=bool)
 
-    def freeze_features(self) -> None:
-        """Fix the online network's convolutions and their batch norm statistics (as after a trunk taken from
-        a pose regressor): the update trains the dense layers only. Not with ``fused`` or ``native``."""
-        if self.fused or self.native:
-            raise ValueError("frozen convolutions need fused=False and native=False")
+    def freeze(self, part: str) -> None:
+        """Fix part of the online network (as after a trunk taken from a pose regressor): ``"convolutions"``
+        (with their batch norm statistics: the update trains the dense layers) or ``"trunk"`` (the hidden dense
+        layers too: it trains the Q head alone). Not with ``fused`` or ``native``."""
+        if part not in FREEZE:
+            raise ValueError(f"freeze must be one of {FREEZE}, got {part!r}")
+        if part != "none" and (self.fused or self.native):
+            raise ValueError("a frozen part needs fused=False and native=False")
         extractor = self.q_net.features_extractor
-        extractor.features.requires_grad_(False)
-        extractor.frozen = True
+        extractor.features.requires_grad_(part == "none")
+        extractor.hidden.requires_grad_(part != "trunk")
+        extractor.frozen = part
 
     def invalidate_caches(self, online: bool = True, target: bool = True) -> None:
         """Forget what was computed from a network's weights: call after they change (the optimizer step,

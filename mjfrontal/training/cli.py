@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..agents.fast_dqn import FREEZE
 from ..arguments import TargetAction, count, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
@@ -55,11 +56,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--select-on", choices=("train", "test"),
                         help="the split whose mean reward picks best.safetensors (default: train, as the paper; "
                              "test, the held-out procedural persons, for --dataset sim2real)")
-    parser.add_argument("--init-from", metavar="PATH.safetensors",
+    parser.add_argument("--init-from", metavar="PATH.safetensors|none",
                         help="start the convolutions and hidden dense layers from a Table I network we trained "
-                             "(e.g. a pose regressor)")
-    parser.add_argument("--freeze-features", action=argparse.BooleanOptionalAction, default=None,
-                        help="keep the convolutions fixed (with --init-from), training the dense layers only")
+                             "(e.g. a pose regressor), or none: from scratch. Default on the sim-to-real set: a "
+                             "pose regressor fit on the set first (OUT/trunk.safetensors), its convolutions "
+                             "frozen; elsewhere none")
+    parser.add_argument("--freeze", choices=FREEZE,
+                        help="keep part of the --init-from network fixed: its convolutions (the dense layers are "
+                             "trained) or its whole trunk (the Q head alone is trained); default none")
     parser.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache (default ~/.cache/mjfrontal)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default runs/dqn-<preset>)")
     parser.add_argument("--resume", action="store_true",
@@ -73,11 +77,15 @@ def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
 
 
 SIM2REAL_SHIFT = 4  # DrQ's shift on the sim-to-real set: held-out procedural reward 16.84 against 15.84 without
+# On the pose trunk, the held-out procedural persons peaked at 25k steps (16.51; 15.41 at 50k, 14.12 at 75k):
+# the recipe stops at 37.5k, evaluating every 12.5k
+SIM2REAL_STEPS, SIM2REAL_EVERY = 37_500, 12_500
+TRUNK_FILE = "trunk.safetensors"  # the sim-to-real recipe's pose regressor, in the run folder
 
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
              "backend": "backend", "seed": "seed", "target": "target", "threads": "torch_threads", "bf16": "bf16",
              "fused": "fused", "td_thread": "td_thread", "native": "native", "select_on": "select_on",
-             "augment_shift": "augment_shift", "init_from": "init_from", "freeze_features": "freeze_features"}
+             "augment_shift": "augment_shift", "init_from": "init_from", "freeze": "freeze"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:
@@ -98,6 +106,12 @@ def config_from_args(args: argparse.Namespace) -> DQNConfig:
         if dataset_of(args) == "sim2real":
             overrides.setdefault("select_on", "test")  # its test split: the held-out procedural persons
             overrides.setdefault("augment_shift", SIM2REAL_SHIFT)
+            if args.init_from is None:  # the recipe's own pose trunk, trained first in run()
+                overrides.setdefault("freeze", "convolutions")
+                overrides.setdefault("total_steps", SIM2REAL_STEPS)
+                overrides.setdefault("eval_every", SIM2REAL_EVERY)
+        if overrides.get("init_from") == "none":
+            overrides["init_from"] = None
         return get_preset(args.preset or "default", **overrides)
     path = out_dir(args) / "config.json"
     if not path.is_file():
@@ -124,6 +138,13 @@ def run(args: argparse.Namespace) -> int:
             real = load_hpid(path, cache_dir=args.cache_dir, progress=args.progress)
     else:
         faces = load_faces(hpid=args.hpid, dataset=dataset, cache_dir=args.cache_dir, progress=args.progress)
+    if dataset == "sim2real" and args.init_from is None and not args.resume:  # the recipe's first stage
+        from .dqn import check_new_run
+        from .trunk import pose_trunk
+
+        check_new_run(out_dir(args))
+        trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, progress=args.progress)
+        config = config.replace(init_from=str(trunk))
     summary = train_dqn(config, faces, out_dir(args), resume=args.resume, progress=args.progress, real_faces=real)
     best = summary["best"]
     print(f"trained {summary['steps']:,} steps ({summary['episodes']:,} episodes) in {summary['seconds'] / 60:.1f} min "

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from .. import accel
+from ..agents.fast_dqn import FREEZE
 from ..envs.backends import BACKENDS
 from ..envs.base import check_target
 from ..envs.reward import VARIANTS
@@ -73,10 +74,11 @@ class DQNConfig:
     # (SVEA; agents/augment.py); 0: none, as the paper
     augment_shift: int = 0
     # Start the convolutions and the 128-64 dense layers from a Table I network we trained (a pose regressor,
-    # a DQN or a continuous agent .safetensors; agents.trunk); None: from scratch. freeze_features: keep its
-    # convolutions (and their batch norm statistics) fixed, training the dense layers only
+    # a DQN or a continuous agent .safetensors; agents.trunk); None: from scratch. freeze: keep its
+    # "convolutions" (and their batch norm statistics) fixed, training the dense layers, or its whole "trunk",
+    # training the Q head alone
     init_from: str | None = None
-    freeze_features: bool = False
+    freeze: str = "none"
     keep_checkpoints: int = 2  # full checkpoints (with the replay buffer) kept; weights files are all kept
     # Environment
     backend: str = "lookup"
@@ -117,10 +119,10 @@ class DQNConfig:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
         if isinstance(self.augment_shift, int) and not 0 <= self.augment_shift <= 16:
             bad.append(f"augment_shift={self.augment_shift!r} (expected [0, 16] pixels)")
-        if not isinstance(self.freeze_features, bool):
-            bad.append(f"freeze_features={self.freeze_features!r} (expected True or False)")
-        if self.freeze_features is True and (self.fused or self.native):
-            bad.append("freeze_features=True with fused or native (frozen convolutions run unfused)")
+        if self.freeze not in FREEZE:
+            bad.append(f"freeze={self.freeze!r} (expected one of {FREEZE})")
+        elif self.freeze != "none" and (self.fused or self.native):
+            bad.append(f"freeze={self.freeze!r} with fused or native (a frozen part runs unfused)")
         if self.init_from is not None and not isinstance(self.init_from, str):
             bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
         if self.select_on not in ("train", "test"):
@@ -148,9 +150,9 @@ class DQNConfig:
             torch_threads=self.torch_threads or 1,
             target_cache=(self.buffer_size <= 16 * self.target_update_interval if self.target_cache is None
                           else self.target_cache),
-            fused=(accel.kernels_available() and not self.freeze_features) if self.fused is None else self.fused)
+            fused=(accel.kernels_available() and self.freeze == "none") if self.fused is None else self.fused)
         if resolved.native is None:
-            native = (not (resolved.augment_shift or resolved.freeze_features)
+            native = (not resolved.augment_shift and resolved.freeze == "none"
                       and accel.native_default(resolved.fused, resolved.target_cache))
             resolved = resolved.replace(native=native)
         return resolved

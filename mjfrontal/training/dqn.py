@@ -77,8 +77,7 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
         load_trunk(model.q_net.features_extractor, config.init_from)
         model.q_net_target.load_state_dict(model.q_net.state_dict())
         model.invalidate_caches()
-    if config.freeze_features:
-        model.freeze_features()
+    model.freeze(config.freeze)
     return model
 
 
@@ -221,6 +220,11 @@ def _check_resumable(config: DQNConfig, out_dir: Path) -> DQNConfig:
     return saved
 
 
+def check_new_run(out_dir: Path) -> None:
+    if (out_dir / "config.json").exists() or list_checkpoints(out_dir):
+        raise FileExistsError(f"{out_dir} already holds a run: resume it (--resume) or choose another folder")
+
+
 def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool = False,
               progress: bool = True, real_faces=None) -> dict:
     """Train (or with ``resume`` continue) a run in ``out_dir``; returns a summary of the run.
@@ -232,8 +236,8 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     if resume:
         _check_resumable(config, out_dir)
         ckpt = latest_checkpoint(out_dir)
-    elif (out_dir / "config.json").exists() or list_checkpoints(out_dir):
-        raise FileExistsError(f"{out_dir} already holds a run: resume it (--resume) or choose another folder")
+    else:
+        check_new_run(out_dir)
     if config.init_from:
         trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
     out_dir.mkdir(parents=True, exist_ok=True)

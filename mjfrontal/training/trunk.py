@@ -1,0 +1,29 @@
+"""The sim-to-real DQN's first stage: a pose regressor fit on the same procedural set, whose convolutions the
+DQN then starts from and keeps fixed (``DQNConfig.init_from`` and ``freeze``).
+
+A regressor's features are made to read the pose and nothing else of the face, which is what carries from the
+procedural heads to real ones (its controller flies real faces better than a DQN trained from scratch on the
+same images); the DQN learns its dense layers on top."""
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict
+from pathlib import Path
+
+from ..agents.pose import PoseConfig, save_pose_net, train_pose_regressor
+from ..agents.trunk import trunk_tensors
+
+# models/sim2real-pose.safetensors' setting: 12 epochs over the set's ~21,000 train images
+TRUNK_CONFIG = PoseConfig(epochs=12)
+
+
+def pose_trunk(faces, path: str | os.PathLike, config: PoseConfig = TRUNK_CONFIG, progress: bool = True) -> Path:
+    """The pose regressor of ``faces``' train split at ``path``: trained and written (atomically) if the file
+    is not there yet, else the one there (checked readable and finite), so a rerun after a kill reuses it."""
+    path = Path(path)
+    if path.exists():
+        trunk_tensors(path)
+        return path
+    net = train_pose_regressor(faces, faces.splits()["train"], config, progress=progress)
+    return save_pose_net(net, path, data=faces.source, config=json.dumps(asdict(config)))
