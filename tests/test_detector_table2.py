@@ -18,8 +18,10 @@ DETECTOR_TEST_ROWS = [
     (None, (6.06, 15.96, 17.43)),
     ("dqn-default-hpid.safetensors", (7.80, 16.44, 17.10)),
     ("pose-hpid.safetensors", (8.06, 12.00, 5.31)),
-    # trained on the detector crops (training/train_dqn_detector.py): the goal, 8/8 deg, is not met
+    # trained on the detector crops of persons 1-10 (training/train_dqn_detector.py)
     ("dqn-default-hpid-detector.safetensors", (8.84, 11.22, 6.63)),
+    # the pose regressor on them (train_pose_regressor.py --crop detector --shift 6): inside the 8/8 deg goal
+    ("pose-hpid-detector.safetensors", (10.72, 6.87, 5.01)),
 ]
 
 
@@ -36,8 +38,9 @@ def test_table_ii_with_detector_crops(name, row, detector_faces, reference_model
     assert got == row
 
 
-def test_the_detector_trained_agent_on_annotated_crops(faces):
-    agent = make_agent(str(MODELS / "dqn-default-hpid-detector.safetensors"))
-    (result,) = evaluate(agent, splits=("test",), faces=faces, backend="lookup", progress=False)
-    assert (round(result.mean_reward, 2), round(result.mean_abs_tilt, 2), round(result.mean_abs_pan, 2)) == \
-        (10.12, 9.21, 1.95)
+@pytest.mark.parametrize("name, row", [("dqn-default-hpid-detector.safetensors", (10.12, 9.21, 1.95)),
+                                       ("pose-hpid-detector.safetensors", (12.48, 5.46, 2.58))])
+def test_the_detector_trained_agents_on_annotated_crops(name, row, faces):
+    (result,) = evaluate(make_agent(str(MODELS / name)), splits=("test",), faces=faces, backend="lookup",
+                         progress=False)
+    assert (round(result.mean_reward, 2), round(result.mean_abs_tilt, 2), round(result.mean_abs_pan, 2)) == row

@@ -19,10 +19,12 @@ SHIPPED = [
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
     ("sim2real-pose.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (4.49, 21.00, 13.20), (4.11, 23.34, 9.45)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (5.18, 18.03, 9.51), (9.60, 10.50, 6.06)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
     ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.77, 2.12), (15.10, 3.57, 2.43)),
+    # trained on the randomised live heads from sim2real-pose's trunk (no real pixel), flown at the real billboard
+    ("ppo-sim2real.safetensors", "hpid", "mujoco", (6.12, 18.67, 8.65), (4.71, 20.78, 7.69)),
 ]
 
 

@@ -101,17 +101,24 @@ def test_box_raise_moves_the_box_up_by_a_share_of_its_height():
             assert abs((y - yr) - 0.09 * h) <= 1.0 and yr < y
 
 
-def test_sim2real_set_holds_out_unrandomised_persons(synthetic_faces, cache_dir):
+def test_sim2real_set_holds_out_persons_with_their_own_randomised_copies(synthetic_faces, cache_dir):
     from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
 
-    recipe = Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1, held_out=2)
+    recipe = Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1, held_out=2, held_out_sessions=1)
     faces = sim2real_faces(recipe, cache_dir=cache_dir, workers=1, progress=False)
     split = faces.splits()
-    assert len(split["train"]) == 2 * 26 and split["test"] == tuple(range(52, 56))
+    assert len(split["train"]) == 2 * 26 and split["test"] == tuple(range(52, 60))
     assert np.array_equal(faces.crops[:26], synthetic_faces.crops[:26])  # the originals first
-    assert np.array_equal(faces.crops[52:], synthetic_faces.crops[26:])  # persons 14-15, as rendered
+    assert np.array_equal(faces.crops[52:56], synthetic_faces.crops[26:])  # persons 14-15, as rendered
     assert np.abs(faces.crops[26:52].astype(int) - synthetic_faces.crops[:26]).mean() > 3.0  # the copies
+    held_copies = faces.crops[56:].astype(int)
+    assert np.abs(held_copies - synthetic_faces.crops[26:]).mean() > 3.0  # the held-out persons' own copies
     again = sim2real_faces(recipe, cache_dir=cache_dir, workers=1, progress=False)
     assert np.array_equal(faces.crops, again.crops)
+    unrandomised = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1, held_out_sessions=0),
+                                  cache_dir=cache_dir, workers=1, progress=False)
+    assert np.array_equal(unrandomised.crops, faces.crops[:56])
+    with pytest.raises(ValueError, match="held_out_sessions"):
+        Sim2RealRecipe(held_out_sessions=-1)
     with pytest.raises(ValueError, match="held_out"):
         Sim2RealRecipe(held_out=15)

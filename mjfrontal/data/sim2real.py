@@ -3,9 +3,10 @@
 ``sim2real_faces(recipe)`` is what an agent meant for real faces trains on with no real image: the persons of
 several procedural exports photographed with ``recipe.capture`` (see the README's Sim-to-real section for what
 was calibrated and on what), each training series followed by ``recipe.sessions`` kornia-randomised copies
-(:mod:`mjfrontal.data.randomize`). The last ``held_out`` persons of every export are kept apart, unrandomised,
-as the set's test split: that is where a run selects its checkpoint, so no real pixel enters training or
-model selection.
+(:mod:`mjfrontal.data.randomize`). The last ``held_out`` persons of every export are kept apart as the set's
+test split, each series followed by ``held_out_sessions`` randomised copies of its own (other draws than the
+training copies'): that is where a run selects its checkpoint, so no real pixel enters training or model
+selection, and a checkpoint is chosen for persons and looks it has not seen.
 """
 from __future__ import annotations
 
@@ -31,7 +32,10 @@ class Sim2RealRecipe:
     capture: Capture = field(default_factory=lambda: SIM2REAL_CAPTURE)
     sessions: int = 2  # randomised copies of every training series
     strength: float = 1.0  # of the kornia randomisation
-    held_out: int = 2  # last persons of each export: the unrandomised test split
+    held_out: int = 2  # last persons of each export: the test split
+    # randomised copies of each held-out series in the test split: the unrandomised held-out persons saturate
+    # (a DQN reaches their full reward) and stop telling checkpoints apart
+    held_out_sessions: int = 2
 
     def __post_init__(self):
         object.__setattr__(self, "seeds", tuple(self.seeds))
@@ -40,8 +44,10 @@ class Sim2RealRecipe:
         if isinstance(self.held_out, bool) or not isinstance(self.held_out, int) \
                 or not 1 <= self.held_out < PERSONS:
             raise ValueError(f"Sim2RealRecipe.held_out must be an int in [1, {PERSONS - 1}], got {self.held_out!r}")
-        if isinstance(self.sessions, bool) or not isinstance(self.sessions, int) or self.sessions < 0:
-            raise ValueError(f"Sim2RealRecipe.sessions must be an int >= 0, got {self.sessions!r}")
+        for name in ("sessions", "held_out_sessions"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+                raise ValueError(f"Sim2RealRecipe.{name} must be an int >= 0, got {value!r}")
 
 
 def sim2real_faces(recipe: Sim2RealRecipe = Sim2RealRecipe(), cache_dir=None, workers: int = 2,
@@ -56,7 +62,11 @@ def sim2real_faces(recipe: Sim2RealRecipe = Sim2RealRecipe(), cache_dir=None, wo
     if recipe.sessions:
         pooled = randomized_faces(pooled, tuple(range(pooled.n_series)), recipe.sessions, recipe.strength,
                                   progress=progress)
+    if recipe.held_out_sessions:  # seed 1: other draws than the training copies' (seed 0)
+        held = FaceSet(crops=held_out, views=held_out, source="held out")
+        held_out = randomized_faces(held, tuple(range(held.n_series)), recipe.held_out_sessions, recipe.strength,
+                                    seed=1, progress=progress).crops
     crops = np.concatenate([pooled.crops, held_out])
     return FaceSet(crops=crops, views=crops, train_persons=pooled.n_series // SERIES_PER_PERSON,
                    source=f"sim-to-real set: {pooled.source}; held out: the last {recipe.held_out} persons "
-                          f"of each export")
+                          f"of each export, with {recipe.held_out_sessions} randomised copies")
