@@ -99,6 +99,11 @@ def dataset_of(args: argparse.Namespace) -> str:
     return args.dataset or ("hpid" if resolve_path(args.hpid) is not None else "sim2real")
 
 
+def fits_own_trunk(args: argparse.Namespace) -> bool:
+    """The sim-to-real recipe with no --init-from: a pose regressor fit on the set first, in run()."""
+    return dataset_of(args) == "sim2real" and args.init_from is None and not args.resume
+
+
 def config_from_args(args: argparse.Namespace) -> DQNConfig:
     """The preset with the command line's overrides; on --resume the run's own config.json is the base."""
     overrides = {field: getattr(args, arg) for arg, field in OVERRIDES.items() if getattr(args, arg) is not None}
@@ -106,7 +111,7 @@ def config_from_args(args: argparse.Namespace) -> DQNConfig:
         if dataset_of(args) == "sim2real":
             overrides.setdefault("select_on", "test")  # its test split: the held-out procedural persons
             overrides.setdefault("augment_shift", SIM2REAL_SHIFT)
-            if args.init_from is None:  # the recipe's own pose trunk, trained first in run()
+            if fits_own_trunk(args):
                 overrides.setdefault("freeze", "convolutions")
                 overrides.setdefault("total_steps", SIM2REAL_STEPS)
                 overrides.setdefault("eval_every", SIM2REAL_EVERY)
@@ -138,7 +143,7 @@ def run(args: argparse.Namespace) -> int:
             real = load_hpid(path, cache_dir=args.cache_dir, progress=args.progress)
     else:
         faces = load_faces(hpid=args.hpid, dataset=dataset, cache_dir=args.cache_dir, progress=args.progress)
-    if dataset == "sim2real" and args.init_from is None and not args.resume:  # the recipe's first stage
+    if fits_own_trunk(args):  # the recipe's first stage
         from .dqn import check_new_run
         from .trunk import pose_trunk
 
