@@ -148,8 +148,11 @@ def _sweep(args: argparse.Namespace) -> int:
     from .training.sweep import run_sweep
 
     overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
-                                   "eval_episodes": args.eval_episodes, "backend": args.train_backend}.items()
+                                   "eval_episodes": args.eval_episodes, "backend": args.train_backend,
+                                   "augment_shift": args.augment_shift, "freeze": args.freeze}.items()
                  if v is not None}
+    if args.init_from is not None:  # absolute: a Ray trial runs in a folder of its own
+        overrides["init_from"] = str(Path(args.init_from).resolve())
     seeds = args.seed_list or list(range(1, args.seeds + 1))
     result = run_sweep(args.preset, seeds, args.out, hpid=args.hpid, dataset=args.dataset,
                        cache_dir=args.cache_dir, overrides=overrides, address=args.address,
@@ -306,6 +309,11 @@ def _add_sweep(sub) -> None:
     sw.add_argument("--eval-every", type=count, metavar="N")
     sw.add_argument("--eval-episodes", type=count, metavar="N")
     sw.add_argument("--train-backend", choices=BACKENDS, help="the trials' env backend")
+    sw.add_argument("--augment-shift", type=count, metavar="PIXELS", help="DrQ's random shift in every trial")
+    sw.add_argument("--init-from", metavar="PATH.safetensors",
+                    help="every trial's Q-network starts from this trunk (a pose regressor or a Q-network)")
+    sw.add_argument("--freeze", metavar="none|convolutions|trunk",  # checked by DQNConfig, before any trial
+                    help="keep that part of the --init-from network fixed")
     sw.add_argument("--address", help="a Ray cluster address (ray://HOST:10001, or auto); default: local Ray")
     sw.add_argument("--max-concurrent", type=count, metavar="N", help="trials at once (default: as CPUs allow)")
     sw.add_argument("--out", default="runs/sweep", metavar="DIR")

@@ -1,10 +1,13 @@
 """Seeds x presets through Ray Tune on a local Ray: the collected table equals the trials run on their own."""
 import csv
+import json
 
 import pytest
 import torch
 from safetensors.torch import load_file
 
+from mjfrontal.agents.network import TableINet
+from mjfrontal.agents.pose import save_pose_net
 from mjfrontal.agents.weights import read_metadata
 
 from mjfrontal.training import get_preset, train_dqn
@@ -61,3 +64,32 @@ def test_bad_sweeps_fail_before_ray_starts(tmp_path):
         run_sweep(["smoke"], [], tmp_path)
     with pytest.raises(ValueError, match="invalid DQN config: total_steps=0"):
         run_sweep(["smoke"], [1], tmp_path, overrides={"total_steps": 0})
+
+
+
+def test_sweep_cli_trains_every_trial_from_the_trunk(synthetic_faces, cache_dir, tmp_path, monkeypatch):
+    """`mjfrontal sweep --init-from REL --freeze convolutions`: each trial (run by Ray in a folder of its own)
+    starts from that file, found by its absolute path, and keeps its convolutions."""
+    from mjfrontal import cli
+    from mjfrontal.agents.trunk import trunk_tensors
+
+    torch.manual_seed(3)
+    save_pose_net(TableINet(n_outputs=2), tmp_path / "pose.safetensors")
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "sweep"
+    assert cli.main(["sweep", "--preset", "smoke", "--seed-list", "2", "--out", str(out), "--dataset", "synthetic",
+                     "--cache-dir", str(cache_dir), "--total-steps", "200", "--eval-every", "200",
+                     "--eval-episodes", "4", "--init-from", "pose.safetensors", "--freeze", "convolutions"]) == 0
+    config = json.loads((out / "smoke-seed2" / "config.json").read_text())
+    assert (config["init_from"], config["freeze"]) == (str(tmp_path / "pose.safetensors"), "convolutions")
+    start, end = trunk_tensors(tmp_path / "pose.safetensors"), load_file(str(out / "smoke-seed2" / "best.safetensors"))
+    assert all(torch.equal(end[k], start[k]) for k in start if k.startswith("features."))
+    assert not torch.equal(end["head.0.weight"], start["head.0.weight"])
+
+
+def test_sweep_cli_refuses_a_bad_freeze_by_name(tmp_path, capsys):
+    from mjfrontal import cli
+
+    assert cli.main(["sweep", "--preset", "smoke", "--seed-list", "1", "--out", str(tmp_path / "s"),
+                     "--freeze", "everything"]) == 2
+    assert "freeze='everything'" in capsys.readouterr().err
