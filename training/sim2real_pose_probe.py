@@ -44,6 +44,8 @@ def main(argv=None) -> int:
     parser.add_argument("--nose-gain", type=float, default=1.0)
     parser.add_argument("--box-shift", type=float, default=0.0, help="box centre shift, face widths x -sin(pan)")
     parser.add_argument("--box-raise", type=float, default=0.0, help="box centre raised by this many box heights")
+    parser.add_argument("--texture", type=float, nargs="?", const=1.0, default=0.0,
+                        help="procedural skin and hair textures of this strength in [0, 1] (bare flag: 1)")
     parser.add_argument("--sessions", type=int, default=0, help="kornia-randomised copies of each train series")
     parser.add_argument("--strength", type=float, default=1.0, help="of the kornia randomisation")
     parser.add_argument("--epochs", type=count, default=40)
@@ -54,7 +56,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     capture = Capture(args.tilt_gain, args.pan_gain, args.box_scale, args.studio_randomize, args.brow_gain,
-                      args.nose_gain, args.box_shift, args.box_raise)
+                      args.nose_gain, args.box_shift, args.box_raise, args.texture)
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])

@@ -8,7 +8,8 @@ marker's direction, most in tilt (see the README's Sim-to-real section for what 
 ``randomize`` varies, per series and deterministically from its seed, what a photo of that session looks
 like: the lamps (how many, where, colour, intensity) and the wall behind the head (its grey, tint and a
 speckle texture). ``brow_gain`` and ``nose_gain`` change the features that read most differently from real
-faces at 64x64.
+faces at 64x64. ``texture`` (a strength in [0, 1]; 0, the default, is off) puts procedural skin and hair
+textures on the head (``texture.py``); a capture with it off has the key it had before the field existed.
 """
 from __future__ import annotations
 
@@ -29,6 +30,7 @@ class Capture:
     nose_gain: float = 1.0   # the nose stands out of the face this many times as far
     box_shift: float = 0.0   # the box centre moves by this many face widths times -sin(pan)
     box_raise: float = 0.0   # and up by this many box heights
+    texture: float = 0.0     # strength of the skin and hair textures; 0 is flat colours
 
     def __post_init__(self):
         for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
@@ -39,6 +41,10 @@ class Capture:
             value = getattr(self, name)
             if not isinstance(value, (int, float)) or not -0.5 <= value <= 0.5:
                 raise ValueError(f"Capture.{name} must be a number in [-0.5, 0.5], got {value!r}")
+        value = self.texture
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
+            raise ValueError(f"Capture.texture must be a number in [0, 1] (0 is off), got {value!r}")
+        object.__setattr__(self, "texture", float(value))  # 1 and 1.0: one capture, one key
 
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
         """The geometric (elevation-free) pose at which the head is seen for label (tilt, pan)."""
@@ -59,7 +65,10 @@ class Capture:
 
     def key(self) -> str:
         """A short stable name for cache folders."""
-        return hashlib.sha256(json.dumps(asdict(self), sort_keys=True).encode()).hexdigest()[:10]
+        fields = asdict(self)
+        if not self.texture:
+            del fields["texture"]  # off: the key every capture had before textures
+        return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
 
 
 DEFAULT_CAPTURE = Capture()

@@ -3,6 +3,8 @@
 The head is purely visual (contype = conaffinity = 0) and adds no lights or cameras; the body's frame is the
 head frame (origin at the head centre, face along +x, +z up). Geom masses are set explicitly (about 5 kg in all)
 so that a head on a moving body weighs what a head does. A scene that has its own neck passes ``neck=False``.
+``texture`` > 0 puts procedural skin and hair textures (``texture.py``) of that strength on the skin and hair
+meshes; 0, the default, adds exactly the flat-coloured head it always did.
 ``face_box_centres`` gives where the face boxes of a set of heads are centred without building them again.
 """
 from __future__ import annotations
@@ -15,6 +17,7 @@ import numpy as np
 
 from .head import HeadParams
 from .parts import build
+from .texture import hair_texture, skin_texture, spherical_uv
 
 _MASS = {"skull": 4.0, "neck": 1.0}  # kg; every other part 10 g
 _KINDS = {"sphere": mujoco.mjtGeom.mjGEOM_SPHERE, "ellipsoid": mujoco.mjtGeom.mjGEOM_ELLIPSOID,
@@ -29,20 +32,25 @@ class FacePoints(NamedTuple):
 
 
 def add_head(body: mujoco.MjsBody, spec: mujoco.MjSpec, params: HeadParams, prefix: str = "head_",
-             group: int = 0, neck: bool = True) -> FacePoints:
+             group: int = 0, neck: bool = True, texture: float = 0.0) -> FacePoints:
     """Add head ``params`` to ``body`` of ``spec``; returns the face points (for face boxes)."""
     g = build(params)
     for part, mat in g.materials.items():
         spec.add_material(name=prefix + part, rgba=list(mat.rgba), specular=mat.specular,
                           shininess=mat.shininess, reflectance=0.0)
+    textured = _add_textures(spec, params, g.materials, prefix, texture) if texture else {}
     for m in g.meshes:
         mesh = spec.add_mesh(name=prefix + m.name)
         mesh.uservert = np.asarray(m.vertices, np.float32).ravel()
         mesh.usernormal = np.asarray(m.normals, np.float32).ravel()
         mesh.userface = np.asarray(m.faces, np.int32).ravel()
+        if m.part in textured:
+            uv, corners = spherical_uv(m.vertices, m.faces)
+            mesh.usertexcoord = uv.ravel()
+            mesh.userfacetexcoord = corners.ravel()
         mesh.inertia = mujoco.mjtMeshInertia.mjMESH_INERTIA_SHELL  # shells are open surfaces
         body.add_geom(name=prefix + m.name, type=mujoco.mjtGeom.mjGEOM_MESH, meshname=mesh.name,
-                      material=prefix + m.part, contype=0, conaffinity=0, group=group,
+                      material=textured.get(m.part, prefix + m.part), contype=0, conaffinity=0, group=group,
                       mass=_MASS.get(m.name, 0.01))
     for pr in g.primitives:
         if pr.name == "neck" and not neck:
@@ -55,6 +63,23 @@ def add_head(body: mujoco.MjsBody, spec: mujoco.MjSpec, params: HeadParams, pref
         else:
             geom.pos, geom.quat = list(pr.pos), list(pr.quat)
     return FacePoints(g.face_points, g.face_normals)
+
+
+def _add_textures(spec: mujoco.MjSpec, params: HeadParams, materials: dict, prefix: str,
+                  strength: float) -> dict[str, str]:
+    """The textured skin and hair materials (for meshes only: the primitives keep the flat ones), by part."""
+    out = {}
+    for part, make in (("skin", skin_texture), ("hair", hair_texture)):
+        image = make(params, strength)
+        name = prefix + part + "_tex"
+        spec.add_texture(name=name, type=mujoco.mjtTexture.mjTEXTURE_2D, width=image.shape[1],
+                         height=image.shape[0], nchannel=3, data=image.ravel())
+        mat = materials[part]
+        material = spec.add_material(name=name, rgba=[1, 1, 1, mat.rgba[3]], specular=mat.specular,
+                                     shininess=mat.shininess, reflectance=0.0, texuniform=False)
+        material.textures[mujoco.mjtTextureRole.mjTEXROLE_RGB] = name
+        out[part] = name
+    return out
 
 
 FACE_BOX_VERSION = 1  # bump when build() moves the face points

@@ -43,10 +43,12 @@ def _quat(r: np.ndarray) -> np.ndarray:
 
 
 def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT, fovy: float = FOVY,
-                session: np.random.Generator | None = None) -> tuple[mujoco.MjSpec, FacePoints]:
+                session: np.random.Generator | None = None,
+                texture: float = 0.0) -> tuple[mujoco.MjSpec, FacePoints]:
     """The studio scene: the head at the origin, a plain backdrop, a camera rig with key and fill lamps.
 
-    With a ``session`` generator the backdrop and the lamps are drawn from it instead (see ``capture``)."""
+    With a ``session`` generator the backdrop and the lamps are drawn from it instead (see ``capture``);
+    ``texture`` is the strength of the head's skin and hair textures (0: flat colours)."""
     spec = mujoco.MjSpec()
     spec.modelname = "studio"
     vis = spec.visual
@@ -61,7 +63,7 @@ def studio_spec(params: HeadParams, width: int = WIDTH, height: int = HEIGHT, fo
     spec.stat.extent = 1.0
     vis.map.znear, vis.map.zfar = 0.05, 20.0
     head = spec.worldbody.add_body(name="head")
-    face = add_head(head, spec, params, prefix="head_")
+    face = add_head(head, spec, params, prefix="head_", texture=texture)
     rig = spec.worldbody.add_body(name="rig", mocap=True)
     rig.add_camera(name="camera", fovy=fovy)
     if session is not None:
@@ -118,7 +120,7 @@ class Studio:
             raise ValueError("a randomised capture needs a session_seed (the series' seed)")
         self.capture = capture
         session = np.random.default_rng(session_seed) if capture.randomize else None
-        spec, self.face = studio_spec(params, width, height, fovy, session)
+        spec, self.face = studio_spec(params, width, height, fovy, session, capture.texture)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
         self.width, self.height, self.distance = width, height, distance

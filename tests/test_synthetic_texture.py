@@ -1,0 +1,83 @@
+"""Procedural skin and hair textures: opt-in through Capture.texture, seeded per person, off by default."""
+import numpy as np
+import pytest
+
+from mjfrontal.data.sim2real import SIM2REAL_CAPTURE
+from mjfrontal.data.synthetic import Studio, subject
+from mjfrontal.data.synthetic.capture import Capture
+from mjfrontal.data.synthetic.parts import build
+from mjfrontal.data.synthetic.texture import hair_texture, skin_texture, spherical_uv
+
+TEXTURED = Capture(texture=1.0)
+
+
+def test_textures_are_seeded_per_person():
+    a, b = subject(1), subject(2)
+    for make in (skin_texture, hair_texture):
+        np.testing.assert_array_equal(make(a, 1.0), make(a, 1.0))  # same person, same pixels
+        assert make(a, 1.0).dtype == np.uint8 and make(a, 1.0).shape == (256, 512, 3)
+    # another person: other pixels, even where the flat colours are made equal
+    same_colour = type(b)(**{**vars(b), "skin": a.skin, "hair_colour": a.hair_colour})
+    for make in (skin_texture, hair_texture):
+        assert np.abs(make(a, 1.0).astype(int) - make(same_colour, 1.0)).mean() > 3
+
+
+def test_a_texture_modulates_its_part_colour():
+    p = subject(3)
+    for make, colour in ((skin_texture, p.skin), (hair_texture, p.hair_colour)):
+        flat = np.round(255 * np.asarray(colour))
+        assert (make(p, 0.0) == flat).all()  # strength 0: the flat colour
+        image = make(p, 1.0).astype(float)
+        assert (image.std(axis=(0, 1)) > 0.04 * flat).all()  # not flat: a few per cent of the colour
+        np.testing.assert_allclose(image.mean(axis=(0, 1)), flat, atol=6)  # but the part's colour on average
+
+
+def test_texture_coordinates_put_the_face_mid_map_and_no_face_across_the_seam():
+    skull = next(m for m in build(subject(1)).meshes if m.name == "skull")
+    uv, corners = spherical_uv(skull.vertices, skull.faces)
+    assert corners.shape == skull.faces.shape and corners.max() < len(uv)
+    face_u = uv[corners, 0]
+    off_pole = np.abs(uv[corners, 1].mean(1) - 0.5) < 0.45  # (faces round a pole span every azimuth)
+    assert (face_u.max(1) - face_u.min(1))[off_pole].max() < 0.1  # no face spans the map round the back
+    front = skull.vertices[:, 0] > 0.08
+    assert np.abs(uv[: len(skull.vertices)][front, 0] - 0.5).max() < 0.25
+    # each corner's coordinate is its vertex's, moved by one whole map round at the seam
+    shift = uv[corners] - uv[skull.faces]
+    assert (np.isclose(shift[..., 0], 0, atol=1e-6) | np.isclose(shift[..., 0], 1, atol=1e-6)).all()
+    assert (shift[..., 1] == 0).all()
+
+
+def _face_crop(studio: Studio, tilt: float, pan: float) -> np.ndarray:
+    frame, (x, y, w, h) = studio.render(tilt, pan)
+    return frame[y - h // 2:y + h // 2, x - w // 2:x + w // 2].astype(float)
+
+
+def test_texture_changes_the_crop_not_its_colour():
+    head = subject(5)
+    with Studio(head) as plain, Studio(head, capture=TEXTURED) as textured, \
+            Studio(head, capture=TEXTURED) as again:
+        for tilt, pan in ((0, 0), (-30, 45)):
+            a, b = _face_crop(plain, tilt, pan), _face_crop(textured, tilt, pan)
+            np.testing.assert_array_equal(b, _face_crop(again, tilt, pan))  # deterministic
+            assert np.abs(a - b).mean() > 3  # the skin is no longer flat
+            assert np.abs(a.mean(axis=(0, 1)) - b.mean(axis=(0, 1))).max() < 6  # its colour stays
+
+
+def test_the_default_capture_is_untextured_and_keeps_its_cache_keys():
+    assert Capture().texture == 0.0 and Capture().is_default
+    # the keys every capture had before textures existed (existing cache folders stay valid)
+    assert Capture().key() == "a88b798a5a"
+    assert SIM2REAL_CAPTURE.key() == "42268dcb07"
+    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, texture=1.0).key() != SIM2REAL_CAPTURE.key()
+    assert Capture(texture=1).key() == TEXTURED.key() and not TEXTURED.is_default
+    with Studio(subject(5)) as plain:
+        assert plain.model.ntex == 1  # the backdrop only
+        assert plain.model.nmeshtexcoord == 0 and (plain.model.mat_texid == -1).all()
+    with Studio(subject(5), capture=TEXTURED) as textured:
+        assert textured.model.ntex == 3 and textured.model.nmeshtexcoord > 0
+
+
+@pytest.mark.parametrize("value", [-0.1, 1.5, True, "1", None])
+def test_bad_texture_strength_names_the_field(value):
+    with pytest.raises(ValueError, match=r"Capture\.texture must be a number in \[0, 1\]"):
+        Capture(texture=value)
