@@ -27,10 +27,13 @@ def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
     # its DQN starts from a pose regressor fit first (in run()), its convolutions frozen, for 37.5k steps
     assert config.init_from is None and config.freeze == "convolutions"
     assert (config.total_steps, config.eval_every) == (SIM2REAL_STEPS, SIM2REAL_EVERY) == (37_500, 12_500)
+    assert config.average  # and ends with its checkpoints' average, when that does as well on the held-out ones
+    assert not config_from_args(build_parser().parse_args(["--no-average"])).average
     scratch = config_from_args(build_parser().parse_args(["--init-from", "none"]))  # the recipe from scratch
     assert scratch.init_from is None and scratch.freeze == "none" and scratch.total_steps == 75_000
     args = build_parser().parse_args(["--dataset", "synthetic"])
     assert config_from_args(args).select_on == "train" and config_from_args(args).augment_shift == 0
+    assert not config_from_args(args).average
     args = build_parser().parse_args(["--hpid", "/some/hpid"])  # a path alone: train on the real faces
     assert dataset_of(args) == "hpid" and config_from_args(args).select_on == "train"
     with pytest.raises(ValueError, match="select_on"):
@@ -71,3 +74,45 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
     path.write_bytes(written[:100])  # a truncated trunk is refused, naming the file
     with pytest.raises(ValueError, match="trunk.safetensors"):
         pose_trunk(faces, path, progress=False)
+
+
+def test_the_checkpoints_average_is_scored_and_kept_when_it_does_as_well(tmp_path, cache_dir, billboard_faces):
+    faces = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+                           workers=1, progress=False)
+    config = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10, average=True)
+    out = tmp_path / "run"
+    summary = train_dqn(config, faces, out, progress=False, real_faces=billboard_faces)
+    steps = [200, 400, 600]
+    tensors = [load_file(str(out / "weights" / f"step_{s:07d}.safetensors")) for s in steps]
+    average = load_file(str(out / "weights" / "average.safetensors"))
+    for name, value in average.items():  # the uniform mean of the trained checkpoints, integer buffers the last's
+        if value.is_floating_point():
+            want = torch.stack([t[name].double() for t in tensors]).mean(0).float()
+            assert torch.equal(value, want), name
+        else:
+            assert torch.equal(value, tensors[-1][name]), name
+    assert not all(torch.equal(average[k], tensors[-1][k]) for k in average)
+    with open(out / "average.csv") as f:
+        row = [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+    with open(out / "real_hpid_average.csv") as f:
+        real = list(csv.DictReader(f))
+    assert len(row) == len(real) == 1 and row[0]["step"] == 600
+    best_checkpoint = max((r for r in summary["table3"] if r["step"] > 0), key=lambda r: r["test_reward"])
+    kept = row[0]["test_reward"] >= best_checkpoint["test_reward"]
+    chosen = out / ("weights/average.safetensors" if kept else f"weights/step_{int(best_checkpoint['step']):07d}"
+                    ".safetensors")
+    assert (out / "best.safetensors").read_bytes() == chosen.read_bytes()
+    assert summary["best"]["step"] == (None if kept else best_checkpoint["step"])
+    # a finished run resumed makes and scores the same average again, one row
+    table, weights = (out / "average.csv").read_bytes(), [load_file(str(out / p)) for p in
+                                                          ("best.safetensors", "weights/average.safetensors")]
+    train_dqn(config, faces, out, resume=True, progress=False, real_faces=billboard_faces)
+    assert (out / "average.csv").read_bytes() == table
+    for path, before in zip(("best.safetensors", "weights/average.safetensors"), weights):
+        again = load_file(str(out / path))  # rewritten: safetensors orders the metadata as it likes
+        assert again.keys() == before.keys() and all(torch.equal(again[k], before[k]) for k in before), path
+    # off (every preset's default): no average is made
+    no_average = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10)
+    train_dqn(no_average, faces, tmp_path / "plain", progress=False)
+    assert not (tmp_path / "plain" / "average.csv").exists()
+    assert not (tmp_path / "plain" / "weights" / "average.safetensors").exists()

@@ -30,3 +30,13 @@ def load_qnet(path: str | os.PathLike, name: str | None = None) -> QNetworkAgent
     """A greedy agent on the trained weights at ``path`` (a ``step_*.safetensors`` or ``best.safetensors``)."""
     net = load_table_i(path, FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network")
     return QNetworkAgent(net, rgb01_preprocess, name=name or f"D-RL {Path(path).name}")
+
+
+def average_qnets(paths: list[str | os.PathLike]) -> TableINet:
+    """The uniform average of these Q-networks' weights (summed in float64; integer buffers from the last)."""
+    nets = [load_table_i(p, FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network") for p in paths]
+    states = [n.state_dict() for n in nets]
+    average = {k: torch.stack([s[k].double() for s in states]).mean(0).to(v.dtype) if v.is_floating_point() else v
+               for k, v in states[-1].items()}
+    nets[-1].load_state_dict(average)
+    return nets[-1]

@@ -64,6 +64,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
     parser.add_argument("--freeze", choices=FREEZE,
                         help="keep part of the --init-from network fixed: its convolutions (the dense layers are "
                              "trained) or its whole trunk (the Q head alone is trained); default none")
+    parser.add_argument("--average", action=argparse.BooleanOptionalAction, default=None,
+                        help="at the end, score the average of the checkpoints' weights and keep it as "
+                             "best.safetensors when it does at least as well on the selecting split (default: on "
+                             "for the sim-to-real recipe, off elsewhere)")
     parser.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache (default ~/.cache/mjfrontal)")
     parser.add_argument("--out", metavar="DIR", help="run folder (default runs/dqn-<preset>)")
     parser.add_argument("--resume", action="store_true",
@@ -85,7 +89,7 @@ TRUNK_FILE = "trunk.safetensors"  # the sim-to-real recipe's pose regressor, in 
 OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
              "backend": "backend", "seed": "seed", "target": "target", "threads": "torch_threads", "bf16": "bf16",
              "fused": "fused", "td_thread": "td_thread", "native": "native", "select_on": "select_on",
-             "augment_shift": "augment_shift", "init_from": "init_from", "freeze": "freeze"}
+             "augment_shift": "augment_shift", "init_from": "init_from", "freeze": "freeze", "average": "average"}
 
 
 def out_dir(args: argparse.Namespace) -> Path:
@@ -115,6 +119,7 @@ def config_from_args(args: argparse.Namespace) -> DQNConfig:
                 overrides.setdefault("freeze", "convolutions")
                 overrides.setdefault("total_steps", SIM2REAL_STEPS)
                 overrides.setdefault("eval_every", SIM2REAL_EVERY)
+                overrides.setdefault("average", True)
         if overrides.get("init_from") == "none":
             overrides["init_from"] = None
         return get_preset(args.preset or "default", **overrides)
@@ -155,7 +160,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"trained {summary['steps']:,} steps ({summary['episodes']:,} episodes) in {summary['seconds'] / 60:.1f} min "
           f"({summary['steps_per_s']:.0f} steps/s); run folder {summary['out_dir']}", file=sys.stderr)
     if best:
-        print(f"best on the {best['select_on']} split: step {best['step']:,} (mean reward {best['reward']:.2f}) -> "
+        which = "the checkpoints' average" if best["step"] is None else f"step {best['step']:,}"
+        print(f"best on the {best['select_on']} split: {which} (mean reward {best['reward']:.2f}) -> "
               f"{best['path']}", file=sys.stderr)
     return 0
 

@@ -70,6 +70,11 @@ class DQNConfig:
     # the split whose mean reward picks best.safetensors: "train", as the paper chose; "test" for a set whose
     # test split is held-out procedural persons (the sim-to-real set), never for the real HPID's test persons
     select_on: str = "train"
+    # At the end, the uniform average of the trained checkpoints' weights (as SWAD does for domain
+    # generalisation) is scored like a checkpoint and becomes best.safetensors when its reward on the select_on
+    # split is at least the best checkpoint's. The sim-to-real recipe's checkpoints differ by 5-10 degrees on
+    # real faces where the held-out procedural persons barely tell them apart
+    average: bool = False
     # DrQ's random shift of the online estimate's observations by up to this many pixels, targets clean
     # (SVEA; agents/augment.py); 0: none, as the paper
     augment_shift: int = 0
@@ -125,6 +130,8 @@ class DQNConfig:
             bad.append(f"freeze={self.freeze!r} with fused or native (a frozen part runs unfused)")
         if self.init_from is not None and not isinstance(self.init_from, str):
             bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
+        if not isinstance(self.average, bool):
+            bad.append(f"average={self.average!r} (expected True or False)")
         if self.select_on not in ("train", "test"):
             bad.append(f"select_on={self.select_on!r} (expected 'train' or 'test')")
         if bad:

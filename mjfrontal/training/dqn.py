@@ -34,15 +34,16 @@ from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
 from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
+from ..files import atomic_write
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, torch_threads
 from .cycle import Evaluations
 from .logs import LOG_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
-from .weights import rgb01_preprocess, save_qnet
+from .weights import average_qnets, rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
 RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpoints", "torch_threads", "bf16",
-                     "target_cache", "fused", "td_thread", "native")
+                     "target_cache", "fused", "td_thread", "native", "average")
 
 
 def make_env(config: DQNConfig, faces) -> VecTransposeImage:
@@ -144,6 +145,9 @@ class Run:
         self.scalars = Scalars(out_dir / "tb", purge_step=None if resume_step is None else resume_step + 1)
         self.evals = Evaluations(out_dir, self.table3, self._line, progress, self.scalars, select=config.select_on,
                                  faces=faces, **protocol)
+        self._scored = [(faces, "average.csv", "average")] + ([] if real_faces is None else [
+            (real_faces, "real_hpid_average.csv", "real avg")])
+        self._protocol, self._progress = protocol, progress
         self.real = None  # the real HPID's rows: printed and kept, never used to pick a checkpoint
         if real_faces is not None:
             table = CsvTable(out_dir / "real_hpid.csv", TABLE3_FIELDS)
@@ -185,6 +189,30 @@ class Run:
             self.evals.copy_best()
             if self.real is not None and not any(r["step"] == self.last_checkpoint for r in self.real.table.rows()):
                 self.real.run(self.last_checkpoint, self._agent(net, self.last_checkpoint))
+
+    def average(self) -> dict | None:
+        """With ``config.average``: the trained checkpoints' weights averaged (``weights/average.safetensors``),
+        scored as a checkpoint into ``average.csv`` (and the real HPID's ``real_hpid_average.csv``); it becomes
+        ``best.safetensors`` when its reward on the select_on split is at least the best checkpoint's. Made again
+        from the files each time, so a resumed run gives the same one. Returns its row, or None."""
+        steps = [int(r["step"]) for r in self.table3.rows() if r["step"] > 0]
+        if not self.config.average or not steps:
+            return None
+        path = self.out / "weights" / "average.safetensors"
+        net = average_qnets([self.evals.weights_path(s) for s in steps])
+        save_qnet(net, path, step="average", steps=",".join(map(str, steps)))
+        rows = []
+        for faces, name, label in self._scored:
+            table = CsvTable(self.out / name, TABLE3_FIELDS)
+            table.truncate(-1)  # one row, this average's
+            evals = Evaluations(self.out, table, lambda row, label=label: table3_line(row, label), self._progress,
+                                select=None, faces=faces, **self._protocol)
+            rows.append(evals.run(steps[-1], QNetworkAgent(net, rgb01_preprocess, name="D-RL average")))
+        key = f"{self.config.select_on}_reward"
+        if rows[0][key] >= self.evals.best_row()[key]:
+            with atomic_write(self.out / "best.safetensors") as tmp:
+                shutil.copyfile(path, tmp)
+        return rows[0]
 
     def _save_weights(self, model, step: int) -> TableINet:
         with torch.random.fork_rng(devices=[]):  # the copy's construction draws initial weights: not the run's
@@ -262,14 +290,18 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
             remaining = max(config.total_steps - model.num_timesteps, 0)
             model.learn(total_timesteps=remaining, callback=TrainingCallback(run, progress),
                         reset_num_timesteps=not resume)
+            average = run.average() if model.num_timesteps >= config.total_steps else None
         finally:
             run.close()
         best = run.evals.best_row()
+        if average is not None and average[f"{config.select_on}_reward"] >= best[f"{config.select_on}_reward"]:
+            best = {**average, "step": None}
         steps_done = model.num_timesteps - (start_step or 0)
         return {"out_dir": str(out_dir), "steps": model.num_timesteps, "episodes": model._episode_num,
                 "updates": model._n_updates, "epsilon": model.exploration_rate,
                 "table3": run.table3.rows(), "checkpoint": str(latest_checkpoint(out_dir)),
-                "best": None if best is None else {"step": int(best["step"]), "select_on": config.select_on,
+                "best": None if best is None else {"step": best["step"] and int(best["step"]),
+                                                   "select_on": config.select_on,
                                                    "reward": best[f"{config.select_on}_reward"],
                                                    "train_reward": best["train_reward"],
                                                    "path": str(out_dir / "best.safetensors")},

@@ -2,8 +2,8 @@
 re-exported here, where training writes them."""
 from __future__ import annotations
 
-from ..agents.qnet import FORMAT, INPUT, load_qnet, rgb01_preprocess, save_qnet
+from ..agents.qnet import FORMAT, INPUT, average_qnets, load_qnet, rgb01_preprocess, save_qnet
 from ..agents.weights import WeightsError, read_metadata
 
-__all__ = ["FORMAT", "INPUT", "WeightsError", "load_qnet", "read_metadata", "rgb01_preprocess",
+__all__ = ["FORMAT", "INPUT", "WeightsError", "average_qnets", "load_qnet", "read_metadata", "rgb01_preprocess",
            "save_qnet"]
