@@ -19,7 +19,7 @@ SHIPPED = [
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
     ("sim2real-pose.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (5.18, 18.03, 9.51), (9.60, 10.50, 6.06)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (3.76, 20.94, 13.62), (7.82, 11.34, 12.27)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
     ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.77, 2.12), (15.10, 3.57, 2.43)),
