@@ -194,7 +194,8 @@ class Run:
         """With ``config.average``: the trained checkpoints' weights averaged (``weights/average.safetensors``),
         scored as a checkpoint into ``average.csv`` (and the real HPID's ``real_hpid_average.csv``); it becomes
         ``best.safetensors`` when its reward on the select_on split is at least the best checkpoint's. Made again
-        from the files each time, so a resumed run gives the same one. Returns its row, or None."""
+        from the files each time, so a resumed run gives the same one. Returns its row when it became
+        ``best.safetensors``, else None."""
         steps = [int(r["step"]) for r in self.table3.rows() if r["step"] > 0]
         if not self.config.average or not steps:
             return None
@@ -209,9 +210,10 @@ class Run:
                                 select=None, faces=faces, **self._protocol)
             rows.append(evals.run(steps[-1], QNetworkAgent(net, rgb01_preprocess, name="D-RL average")))
         key = f"{self.config.select_on}_reward"
-        if rows[0][key] >= self.evals.best_row()[key]:
-            with atomic_write(self.out / "best.safetensors") as tmp:
-                shutil.copyfile(path, tmp)
+        if rows[0][key] < self.evals.best_row()[key]:
+            return None
+        with atomic_write(self.out / "best.safetensors") as tmp:
+            shutil.copyfile(path, tmp)
         return rows[0]
 
     def _save_weights(self, model, step: int) -> TableINet:
@@ -293,9 +295,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
             average = run.average() if model.num_timesteps >= config.total_steps else None
         finally:
             run.close()
-        best = run.evals.best_row()
-        if average is not None and average[f"{config.select_on}_reward"] >= best[f"{config.select_on}_reward"]:
-            best = {**average, "step": None}
+        best = run.evals.best_row() if average is None else {**average, "step": None}
         steps_done = model.num_timesteps - (start_step or 0)
         return {"out_dir": str(out_dir), "steps": model.num_timesteps, "episodes": model._episode_num,
                 "updates": model._n_updates, "epsilon": model.exploration_rate,
