@@ -70,5 +70,9 @@ class Evaluations:
     def copy_best(self) -> None:
         best = self.best_row()
         if best is not None:
-            with atomic_write(self.out / "best.safetensors") as tmp:
-                shutil.copyfile(self.weights_path(int(best["step"])), tmp)
+            self.keep_as_best(self.weights_path(int(best["step"])))
+
+    def keep_as_best(self, weights: Path) -> None:
+        """Copy ``weights`` to ``out/best.safetensors``, atomically."""
+        with atomic_write(self.out / "best.safetensors") as tmp:
+            shutil.copyfile(weights, tmp)

@@ -34,7 +34,6 @@ from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
 from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
-from ..files import atomic_write
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, torch_threads
 from .cycle import Evaluations
@@ -145,9 +144,6 @@ class Run:
         self.scalars = Scalars(out_dir / "tb", purge_step=None if resume_step is None else resume_step + 1)
         self.evals = Evaluations(out_dir, self.table3, self._line, progress, self.scalars, select=config.select_on,
                                  faces=faces, **protocol)
-        self._scored = [(faces, "average.csv", "average")] + ([] if real_faces is None else [
-            (real_faces, "real_hpid_average.csv", "real avg")])
-        self._protocol, self._progress = protocol, progress
         self.real = None  # the real HPID's rows: printed and kept, never used to pick a checkpoint
         if real_faces is not None:
             table = CsvTable(out_dir / "real_hpid.csv", TABLE3_FIELDS)
@@ -203,17 +199,19 @@ class Run:
         net = average_qnets([self.evals.weights_path(s) for s in steps])
         save_qnet(net, path, step="average", steps=",".join(map(str, steps)))
         rows = []
-        for faces, name, label in self._scored:
+        for evals, name, label in ((self.evals, "average.csv", "average"),
+                                   (self.real, "real_hpid_average.csv", "real avg")):
+            if evals is None:
+                continue
             table = CsvTable(self.out / name, TABLE3_FIELDS)
             table.truncate(-1)  # one row, this average's
-            evals = Evaluations(self.out, table, lambda row, label=label: table3_line(row, label), self._progress,
-                                select=None, faces=faces, **self._protocol)
-            rows.append(evals.run(steps[-1], QNetworkAgent(net, rgb01_preprocess, name="D-RL average")))
+            scored = Evaluations(self.out, table, lambda row, label=label: table3_line(row, label), evals.progress,
+                                 select=None, **evals.protocol)
+            rows.append(scored.run(steps[-1], QNetworkAgent(net, rgb01_preprocess, name="D-RL average")))
         key = f"{self.config.select_on}_reward"
         if rows[0][key] < self.evals.best_row()[key]:
             return None
-        with atomic_write(self.out / "best.safetensors") as tmp:
-            shutil.copyfile(path, tmp)
+        self.evals.keep_as_best(path)
         return rows[0]
 
     def _save_weights(self, model, step: int) -> TableINet:
@@ -300,7 +298,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
         return {"out_dir": str(out_dir), "steps": model.num_timesteps, "episodes": model._episode_num,
                 "updates": model._n_updates, "epsilon": model.exploration_rate,
                 "table3": run.table3.rows(), "checkpoint": str(latest_checkpoint(out_dir)),
-                "best": None if best is None else {"step": best["step"] and int(best["step"]),
+                "best": None if best is None else {"step": None if best["step"] is None else int(best["step"]),
                                                    "select_on": config.select_on,
                                                    "reward": best[f"{config.select_on}_reward"],
                                                    "train_reward": best["train_reward"],
