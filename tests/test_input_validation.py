@@ -482,7 +482,9 @@ def test_an_invalid_cache_entry_is_not_checked(checkpoint, synthetic_faces, tmp_
     row = int(np.flatnonzero(~valid)[0])
     _rewrite_npz(ckpt / "replay.npz", target_q=lambda q, arrays: q.__setitem__((row, 0), np.nan))
     model = _resume(config, synthetic_faces, ckpt)
-    assert np.array_equal(model._tq_valid, valid) and bool(torch.isnan(model._tq[row, 0]))
+    n = len(valid)  # the filled entries; the rest of the cache is empty
+    assert np.array_equal(model._tq_valid[:n], valid) and not model._tq_valid[n:].any()
+    assert bool(torch.isnan(model._tq[row, 0]))
 
 
 def test_a_non_finite_trunk_is_refused_before_the_run_folder(synthetic_faces, tmp_path):

@@ -33,8 +33,8 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 # written, or a clean stop there (--total-steps); each followed by --resume with the full --total-steps.
 RUNS = {
     "smoke": (["--total-steps", "600"], [("kill", 200), ("stop", 400)]),
-    # the default preset's buffer (10,000 entries, 250 MB a checkpoint) and first update at step 1,001: few
-    # checkpoints, the kill after learning has started
+    # the default preset's buffer (10,000 entries; a checkpoint holds the filled ones, 25 MB per 1,000) and first
+    # update at step 1,001: few checkpoints, the kill after learning has started
     "default": (["--total-steps", "1300", "--eval-every", "550", "--eval-episodes", "3"],
                 [("stop", 550), ("kill", 1100)]),
     "paper": (["--total-steps", "1000", "--eval-every", "300", "--eval-episodes", "3"], [("kill", 600), ("stop", 900)]),
@@ -175,8 +175,9 @@ def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
         saved, loaded = (make_model(config, env) for env in envs)
         assert saved.target_cache
         rng = np.random.default_rng(0)
-        saved._tq.copy_(torch.from_numpy(rng.standard_normal(saved._tq.shape, dtype=np.float32)))
-        saved._tq_valid[:] = rng.random(saved._tq_valid.shape) < 0.5
+        filled = saved.replay_buffer.pos = saved.replay_buffer.buffer_size // 2  # entries past pos: never cached
+        saved._tq[:filled] = torch.from_numpy(rng.standard_normal((filled, saved._tq.shape[1]), dtype=np.float32))
+        saved._tq_valid[:filled] = rng.random(filled) < 0.5
         ckpt = save_checkpoint(saved, tmp_path, config.to_dict())
         load_checkpoint(loaded, ckpt)
         assert np.array_equal(loaded._tq.numpy(), saved._tq.numpy())
@@ -192,6 +193,39 @@ def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
         for env in envs:
             env.close()
 
+
+
+def test_replay_npz_holds_only_the_filled_entries(synthetic_faces, tmp_path):
+    """An early checkpoint of a large buffer writes what was filled, not the buffer's capacity; a replay.npz of
+    the whole capacity (as earlier checkpoints wrote it) still resumes to the same buffer."""
+    config = get_preset("smoke", total_steps=100, eval_every=100, eval_episodes=2, buffer_size=5000)
+    train_dqn(config, synthetic_faces, tmp_path, progress=False)
+    ckpt = list_checkpoints(tmp_path)[-1]
+    env = make_env(config, synthetic_faces)
+    try:
+        model = make_model(config, env)
+        capacity = model.replay_buffer.buffer_size
+        assert capacity == 5000
+        with np.load(ckpt / "replay.npz", allow_pickle=False) as data:
+            arrays = {k: data[k] for k in data.files}
+        assert int(arrays["pos"]) == 100 and not arrays["full"]
+        for name in ("observations", "next_observations", "rewards", "target_q", "target_q_valid"):
+            assert len(arrays[name]) == 100, name
+        load_checkpoint(model, ckpt)
+        filled = {name: getattr(model.replay_buffer, name).copy() for name in ("observations", "rewards")}
+        assert filled["observations"][:100].any() and not filled["observations"][100:].any()
+
+        def whole(a):
+            out = np.zeros((capacity,) + a.shape[1:], a.dtype)
+            out[:len(a)] = a
+            return out
+        np.savez(ckpt / "replay.npz", **{k: whole(v) if v.ndim and len(v) == 100 else v for k, v in arrays.items()})
+        model.replay_buffer.observations[:] = 7
+        load_checkpoint(model, ckpt)
+        for name, a in filled.items():
+            assert np.array_equal(getattr(model.replay_buffer, name), a), name
+    finally:
+        env.close()
 
 
 def test_a_checkpoint_inside_an_episode_warns(synthetic_faces, tmp_path):

@@ -3,8 +3,9 @@
 A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
   model.safetensors       q_net.* and q_net_target.* state dicts
   optimizer.safetensors   the optimizer's per-parameter state (RMSprop: square_avg, step)
-  replay.npz              the replay buffer arrays, pos and full; the target-value cache and its validity
-                          (DoubleDQN's target_cache); numpy's global RNG keys; torch's RNG state
+  replay.npz              the replay buffer's filled entries, pos and full; the target-value cache and its
+                          validity (DoubleDQN's target_cache) of those entries; numpy's global RNG keys; torch's
+                          RNG state
   state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
 It is written into a temporary folder and renamed into place, and an old one is renamed away before it is
 deleted, so a folder with its final name is complete.
@@ -90,10 +91,13 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
 
     buffer = model.replay_buffer
     np_state = np.random.get_state(legacy=True)
-    arrays = {name: getattr(buffer, name) for name in BUFFER_ARRAYS}
+    # only the filled entries: the rest are zeros, never sampled (an early checkpoint of a large buffer is small)
+    n = _filled(buffer.buffer_size, buffer.pos, buffer.full)
+    arrays = {name: getattr(buffer, name)[:n] for name in BUFFER_ARRAYS}
     arrays |= {"pos": np.asarray(buffer.pos), "full": np.asarray(buffer.full),
                "np_global_keys": np_state[1], "torch_rng": torch.get_rng_state().numpy()}
-    arrays |= {name: _as_numpy(getattr(model, attr)) for name, attr in CACHE_ARRAYS.items() if hasattr(model, attr)}
+    arrays |= {name: _as_numpy(getattr(model, attr))[:n] for name, attr in CACHE_ARRAYS.items()
+               if hasattr(model, attr)}
     np.savez(tmp / "replay.npz", **arrays)
 
     env = _base_env(model)
@@ -168,15 +172,29 @@ def _check_replay(arrays: dict, path: Path) -> None:
         check_finite({"target_q[target_q_valid]": q[valid]}, path, CheckpointError)
 
 
+def _filled(capacity: int, pos, full) -> int:
+    return capacity if bool(full) else int(pos)
+
+
+def _fill(mine: np.ndarray, saved: np.ndarray, n: int) -> bool:
+    """Copy a saved array of n filled entries (or of the whole capacity, as earlier checkpoints held it)
+    into ``mine``, zeroing the rest; False when it does not fit."""
+    if saved.dtype != mine.dtype or saved.shape[1:] != mine.shape[1:] or len(saved) not in (n, len(mine)):
+        return False
+    mine[:len(saved)] = saved
+    mine[len(saved):] = 0
+    return True
+
+
 def _restore_cache(model, arrays: dict, path: Path) -> None:
     for name, attr in CACHE_ARRAYS.items():
         if not hasattr(model, attr) or name not in arrays:  # (a checkpoint from before the cache was saved:
             continue                                        # it starts empty, recomputed, not to the bit)
         mine = _as_numpy(getattr(model, attr))
-        if arrays[name].shape != mine.shape or arrays[name].dtype != mine.dtype:
+        n = _filled(len(mine), arrays["pos"], arrays["full"])
+        if not _fill(mine, arrays[name], n):
             raise CheckpointError(f"{path}: {name} is {arrays[name].shape} {arrays[name].dtype}, the model's "
-                                  f"cache is {mine.shape} {mine.dtype}")
-        mine[...] = arrays[name]
+                                  f"cache holds {n} filled entries of {mine.shape[1:]} {mine.dtype}")
 
 
 def load_checkpoint(model, path: str | os.PathLike) -> dict:
@@ -233,13 +251,21 @@ def _read_replay(file: Path) -> dict[str, np.ndarray]:
 
 
 def _restore_buffer(buffer, arrays: dict, file: Path) -> None:
+    for name in ("pos", "full"):
+        if name not in arrays or arrays[name].shape != ():
+            raise CheckpointError(f"{file}: {name} must be one number, got "
+                                  f"{arrays[name].shape if name in arrays else 'nothing'}")
+    pos, full = int(arrays["pos"]), bool(arrays["full"])
+    if not 0 <= pos < buffer.buffer_size:
+        raise CheckpointError(f"{file}: pos is {pos}, the configured buffer holds {buffer.buffer_size} entries")
+    n = _filled(buffer.buffer_size, pos, full)
     for name in BUFFER_ARRAYS:
         mine = getattr(buffer, name)
-        if name not in arrays or arrays[name].shape != mine.shape or arrays[name].dtype != mine.dtype:
-            got = arrays[name].shape if name in arrays else "nothing"
-            raise CheckpointError(f"{file}: {name} is {got}, the configured buffer holds {mine.shape} {mine.dtype}")
-        mine[...] = arrays[name]
-    buffer.pos, buffer.full = int(arrays["pos"]), bool(arrays["full"])
+        if name not in arrays or not _fill(mine, arrays[name], n):
+            got = f"{arrays[name].shape} {arrays[name].dtype}" if name in arrays else "nothing"
+            raise CheckpointError(f"{file}: {name} is {got}, the configured buffer holds {n} filled entries of "
+                                  f"{mine.shape[1:]} {mine.dtype}")
+    buffer.pos, buffer.full = pos, full
 
 
 def _restore_counters(model, state: dict) -> None:
