@@ -28,6 +28,23 @@ def test_gains_map_a_label_to_a_smaller_rotation():
             assert np.array_equal(a, b) and box_a == box_b
 
 
+def test_a_tilt_curve_photographs_each_label_at_its_own_tilt():
+    """The curve gives the head's tilt at labels 15, 30 and 60 (mirrored below 0, linear between); it leaves
+    the key of every capture without one as it was, and a curve that does not rise is refused by name."""
+    cap = Capture(tilt_curve=(7, 11.6, 16), box_shift=0.15)
+    assert cap.angles(-60, 45) == (-16.0, 45.0) and cap.angles(22.5, 0)[0] == pytest.approx(9.3)
+    assert cap.angles(90, 0)[0] == pytest.approx(20.4)  # the last segment goes on
+    with Studio(HEAD, capture=cap) as curved, Studio(HEAD, capture=Capture(box_shift=0.15)) as geometric:
+        a, box_a = curved.render(30, -45)
+        b, box_b = geometric.render(11.6, -45)
+        assert np.array_equal(a, b) and box_a == box_b
+    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09).key() == "42268dcb07"  # the sim-to-real set's
+    assert cap.key() != Capture(box_shift=0.15).key()
+    for bad in [(7, 11.6), (11.6, 7, 16), (7, 11.6, 100), ("7", 11.6, 16)]:
+        with pytest.raises(ValueError, match=r"Capture\.tilt_curve must be"):
+            Capture(tilt_curve=bad)
+
+
 def test_box_scale_scales_the_face_box_about_its_centre():
     with Studio(HEAD) as plain, Studio(HEAD, capture=Capture(box_scale=0.8)) as tight:
         for pose in [(0, 0), (30, 45), (-30, -90)]:

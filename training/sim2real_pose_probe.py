@@ -37,6 +37,8 @@ def main(argv=None) -> int:
     parser.add_argument("--hpid", required=True, help="the real HPID, scored only")
     parser.add_argument("--seeds", type=int, nargs="+", default=[0], help="procedural export seeds, 15 persons each")
     parser.add_argument("--tilt-gain", type=float, default=1.0)
+    parser.add_argument("--tilt-curve", type=float, nargs=3, default=(), metavar=("T15", "T30", "T60"),
+                        help="the head's tilt at labels 15, 30 and 60, in place of --tilt-gain")
     parser.add_argument("--pan-gain", type=float, default=1.0)
     parser.add_argument("--box-scale", type=float, default=1.0)
     parser.add_argument("--studio-randomize", action="store_true", help="randomised lamps and wall per series")
@@ -56,7 +58,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     capture = Capture(args.tilt_gain, args.pan_gain, args.box_scale, args.studio_randomize, args.brow_gain,
-                      args.nose_gain, args.box_shift, args.box_raise, args.texture)
+                      args.nose_gain, args.box_shift, args.box_raise, args.texture, tuple(args.tilt_curve))
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])

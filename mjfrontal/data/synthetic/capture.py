@@ -17,6 +17,8 @@ import hashlib
 import json
 from dataclasses import asdict, dataclass, replace
 
+import numpy as np
+
 from .head import HeadParams
 
 
@@ -31,6 +33,7 @@ class Capture:
     box_shift: float = 0.0   # the box centre moves by this many face widths times -sin(pan)
     box_raise: float = 0.0   # and up by this many box heights
     texture: float = 0.0     # strength of the skin and hair textures; 0 is flat colours
+    tilt_curve: tuple = ()   # head tilt at labels 15, 30, 60 (degrees; mirrored below 0), in place of tilt_gain
 
     def __post_init__(self):
         for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
@@ -45,10 +48,24 @@ class Capture:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 1.0:
             raise ValueError(f"Capture.texture must be a number in [0, 1] (0 is off), got {value!r}")
         object.__setattr__(self, "texture", float(value))  # 1 and 1.0: one capture, one key
+        curve = self.tilt_curve
+        ok = isinstance(curve, (tuple, list)) and len(curve) in (0, 3) and all(
+            isinstance(v, (int, float)) and not isinstance(v, bool) for v in curve)
+        if not ok or (curve and not 0 < curve[0] < curve[1] < curve[2] <= 90):
+            raise ValueError("Capture.tilt_curve must be () or the head tilts at labels 15, 30 and 60, increasing "
+                             f"in (0, 90] degrees, got {curve!r}")
+        object.__setattr__(self, "tilt_curve", tuple(float(v) for v in curve))
 
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
         """The geometric (elevation-free) pose at which the head is seen for label (tilt, pan)."""
-        return self.tilt_gain * tilt, self.pan_gain * pan
+        if not self.tilt_curve:
+            return self.tilt_gain * tilt, self.pan_gain * pan
+        knots = np.array([0.0, 15.0, 30.0, 60.0])
+        head = np.array((0.0,) + self.tilt_curve)
+        a = abs(tilt)
+        # beyond 60 (the tilts of +-90 that no HPID pose series holds) the last segment goes on
+        t = np.interp(a, knots, head) if a <= 60 else head[3] + (a - 60) * (head[3] - head[2]) / 30
+        return float(np.copysign(t, tilt)), self.pan_gain * pan
 
     def head(self, params: HeadParams) -> HeadParams:
         """The head as this capture shows it (the default: unchanged)."""
@@ -68,6 +85,8 @@ class Capture:
         fields = asdict(self)
         if not self.texture:
             del fields["texture"]  # off: the key every capture had before textures
+        if not self.tilt_curve:
+            del fields["tilt_curve"]  # and before the tilt curve
         return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
 
 
