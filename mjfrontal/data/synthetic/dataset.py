@@ -13,7 +13,7 @@ from .capture import DEFAULT_CAPTURE, Capture
 from .export import export_hpid, person_subject
 from .head import series_variant, subject
 
-VERSION = 1  # bump when the heads or the studio change what an export looks like
+VERSION = 2  # bump when the heads or the studio change what an export looks like (2: trimesh meshes)
 PERSONS = 15
 SEED = 0
 

@@ -82,7 +82,7 @@ def _add_textures(spec: mujoco.MjSpec, params: HeadParams, materials: dict, pref
     return out
 
 
-FACE_BOX_VERSION = 1  # bump when build() moves the face points
+FACE_BOX_VERSION = 2  # bump when build() moves the face points (2: trimesh meshes)
 
 
 def face_box_centres(heads, cache_dir=None) -> np.ndarray:

@@ -247,14 +247,10 @@ def _grid_faces(rows: int, cols: int, offset: int = 0) -> np.ndarray:
 
 
 def solidify(outer: np.ndarray, inner: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """A closed mesh from an open one (``outer``) and a copy of it (``inner``): walls along the open edges.
-
-    (trimesh's boundary edges, group_rows of edges_sorted, are these in another order: the walls' faces would be
-    reordered, and the shipped heads must stay bit for bit.)"""
+    """A closed mesh from an open one (``outer``) and a copy of it (``inner``): walls along the open edges."""
+    sheet = trimesh.Trimesh(outer, faces, process=False)
+    a, b = sheet.edges[trimesh.grouping.group_rows(sheet.edges_sorted, require_count=1)].T  # as the faces run them
     n = len(outer)
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    code, rev = e[:, 0] * n + e[:, 1], e[:, 1] * n + e[:, 0]
-    a, b = e[~np.isin(code, rev)].T  # boundary edges, as the outer faces run them
     walls = np.concatenate([np.stack([b, a, a + n], 1), np.stack([b, a + n, b + n], 1)])
     return np.concatenate([outer, inner]), np.concatenate([faces, faces[:, ::-1] + n, walls])
 

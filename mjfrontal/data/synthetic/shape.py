@@ -107,35 +107,11 @@ def _rot(axis: str, deg: float) -> np.ndarray:
             "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
 
 
-def icosphere(subdiv: int) -> tuple[np.ndarray, np.ndarray]:
-    """Unit icosphere: the icosahedron with each triangle split in four ``subdiv`` times.
-
-    Not trimesh.creation.icosphere: its mesh is the same but its vertices come in another order and up to 3 ulps
-    apart, which moves pixels of the shipped heads' frames (by one level)."""
-    t = (1 + 5 ** 0.5) / 2
-    v = np.array([(-1, t, 0), (1, t, 0), (-1, -t, 0), (1, -t, 0), (0, -1, t), (0, 1, t), (0, -1, -t), (0, 1, -t),
-                  (t, 0, -1), (t, 0, 1), (-t, 0, -1), (-t, 0, 1)], float)
-    v /= np.linalg.norm(v, axis=1, keepdims=True)
-    f = np.array([(0, 11, 5), (0, 5, 1), (0, 1, 7), (0, 7, 10), (0, 10, 11), (1, 5, 9), (5, 11, 4), (11, 10, 2),
-                  (10, 7, 6), (7, 1, 8), (3, 9, 4), (3, 4, 2), (3, 2, 6), (3, 6, 8), (3, 8, 9), (4, 9, 5),
-                  (2, 4, 11), (6, 2, 10), (8, 6, 7), (9, 8, 1)], np.int64)
-    for _ in range(subdiv):
-        edges = np.sort(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-        unique, inverse = np.unique(edges, axis=0, return_inverse=True)
-        mid = v[unique[:, 0]] + v[unique[:, 1]]
-        mid /= np.linalg.norm(mid, axis=1, keepdims=True)
-        m = len(v) + inverse.reshape(3, -1)
-        a, b, c = f.T
-        f = np.concatenate([np.stack(k, 1) for k in ((a, m[0], m[2]), (b, m[1], m[0]), (c, m[2], m[1]),
-                                                      (m[0], m[1], m[2]))])
-        v = np.concatenate([v, mid])
-    return v, f
-
-
 @lru_cache(maxsize=4)
 def sphere(subdiv: int = SUBDIVISIONS, focus: float = FOCUS, axis: tuple = FOCUS_AXIS):
     """Unit directions and faces of an icosphere whose angle a from ``axis`` is mapped to a - focus*sin(a)."""
-    u, f = icosphere(subdiv)
+    ico = trimesh.creation.icosphere(subdivisions=subdiv)
+    u, f = np.array(ico.vertices), np.array(ico.faces, np.int64)
     ax = np.asarray(axis, float) / np.linalg.norm(axis)
     cos = np.clip(u @ ax, -1, 1)
     perp = u - cos[:, None] * ax
@@ -150,16 +126,8 @@ def sphere(subdiv: int = SUBDIVISIONS, focus: float = FOCUS, axis: tuple = FOCUS
 
 
 def vertex_normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
-    """Area-weighted vertex normals.
-
-    Not trimesh's: its default weights by angle (up to 25 degrees away on the skull), and its area-weighted
-    mean_vertex_normals sums in another order (float32 normals then differ in the last bit, the face boxes' centres
-    by 1e-17 m), and the shipped heads must stay bit for bit."""
-    fn = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    n = np.zeros_like(v)
-    for k in range(3):
-        np.add.at(n, f[:, k], fn)
-    return n / np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-12)
+    """Area-weighted vertex normals (trimesh's default, Trimesh.vertex_normals, weights by angle instead)."""
+    return trimesh.geometry.mean_vertex_normals(len(v), f, trimesh.triangles.cross(v[f]))
 
 
 # --- the skull -----------------------------------------------------------------------------------------
