@@ -19,10 +19,10 @@ SHIPPED = [
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
     ("sim2real-pose.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (3.76, 20.94, 13.62), (7.82, 11.34, 12.27)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (4.99, 16.38, 12.87), (6.47, 12.81, 13.65)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
-    ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.77, 2.12), (15.10, 3.57, 2.43)),
+    ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.75, 2.16), (15.10, 3.62, 2.50)),
     # trained on the randomised live heads from sim2real-pose's trunk (no real pixel), flown at the real billboard
     ("ppo-sim2real.safetensors", "hpid", "mujoco", (6.12, 18.67, 8.65), (4.71, 20.78, 7.69)),
 ]

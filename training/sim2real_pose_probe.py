@@ -51,6 +51,7 @@ def main(argv=None) -> int:
     parser.add_argument("--sessions", type=int, default=0, help="kornia-randomised copies of each train series")
     parser.add_argument("--strength", type=float, default=1.0, help="of the kornia randomisation")
     parser.add_argument("--epochs", type=count, default=40)
+    parser.add_argument("--seed", type=int, default=0, help="the regressor's training seed (PoseConfig.seed)")
     parser.add_argument("--workers", type=count, default=2, help="render processes for a new export")
     parser.add_argument("--tag", default="")
     parser.add_argument("--log", default=None, help="append the JSON row to this file")
@@ -71,13 +72,13 @@ def main(argv=None) -> int:
     else:
         fit, fit_series = synthetic, train
     prepared = time.perf_counter()
-    net = train_pose_regressor(fit, fit_series, PoseConfig(epochs=args.epochs))
+    net = train_pose_regressor(fit, fit_series, PoseConfig(epochs=args.epochs, seed=args.seed))
     trained = time.perf_counter()
     real = load_hpid(args.hpid)
     images, poses = grid_samples(real, tuple(range(20)))
     fitted = [np.polyfit(poses[:, i], predict(net, images)[:, i], 1) for i in range(2)]
     row = {"tag": args.tag, "capture": vars(capture), "seeds": args.seeds, "sessions": args.sessions,
-           "strength": args.strength, "epochs": args.epochs, "prepare_s": round(prepared - started),
+           "strength": args.strength, "epochs": args.epochs, "seed": args.seed, "prepare_s": round(prepared - started),
            "train_s": round(trained - prepared),
            "held_out_procedural": [round(v, 2) for v in pose_errors(net, synthetic, held_out)],
            "real_persons_1_10": [round(v, 2) for v in pose_errors(net, real, tuple(range(20)))],
