@@ -58,8 +58,10 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="save the regressor here (safetensors)")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    capture = Capture(args.tilt_gain, args.pan_gain, args.box_scale, args.studio_randomize, args.brow_gain,
-                      args.nose_gain, args.box_shift, args.box_raise, args.texture, tuple(args.tilt_curve))
+    capture = Capture(tilt_gain=args.tilt_gain, pan_gain=args.pan_gain, box_scale=args.box_scale,
+                      randomize=args.studio_randomize, brow_gain=args.brow_gain, nose_gain=args.nose_gain,
+                      box_shift=args.box_shift, box_raise=args.box_raise, texture=args.texture,
+                      tilt_curve=tuple(args.tilt_curve))
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])
