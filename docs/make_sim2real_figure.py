@@ -1,14 +1,15 @@
 """The sim-to-real figures, from the real HPID (scored only) and the procedural heads.
 
 ``docs/sim2real_crops.png``: real and procedural crops at the same poses, side by side: the real HPID (person
-11, a test person), the built-in heads as they were always rendered, the calibrated capture of the
-sim-to-real set (``mjfrontal.data.sim2real.SIM2REAL_CAPTURE``), and its kornia-randomised copies.
+11, a test person), the built-in heads as they were always rendered, the calibrated geometry
+(``mjfrontal.data.sim2real.SIM2REAL_GEOMETRY``), the sim-to-real set's capture (``SIM2REAL_CAPTURE``: that
+geometry in a randomised studio per series, on textured skin), and its kornia-randomised copies.
 
 ``docs/sim2real_pose.png``: a pose regressor's mean predicted tilt and pan against the true ones on the real
-test persons 11-15, before (trained on the heads as shipped) and after (the sim-to-real set).
+test persons 11-15, before (trained on the heads as shipped) and after (the sim-to-real set: the earlier
+regressor and the main job's).
 
-    python docs/make_sim2real_figure.py --hpid ../shared/hpid \
-        --before models/pose-synthetic.safetensors --after models/sim2real-pose.safetensors
+    python docs/make_sim2real_figure.py --hpid ../shared/hpid
 """
 import argparse
 from pathlib import Path
@@ -23,7 +24,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 from mjfrontal.agents.pose import load_pose_net, predict  # noqa: E402
 from mjfrontal.data import PANS, TILTS, load_hpid  # noqa: E402
 from mjfrontal.data.randomize import randomize_crops  # noqa: E402
-from mjfrontal.data.sim2real import SIM2REAL_CAPTURE  # noqa: E402
+from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY  # noqa: E402
 from mjfrontal.data.synthetic.dataset import load_synthetic  # noqa: E402
 
 HERE = Path(__file__).resolve().parent
@@ -41,12 +42,14 @@ def _row(crops: list[np.ndarray], label: str, cell: int = 96) -> np.ndarray:
 
 def crops_figure(real, out: str) -> None:
     plain = load_synthetic()
+    geometry = load_synthetic(capture=SIM2REAL_GEOMETRY, workers=2)
     calibrated = load_synthetic(capture=SIM2REAL_CAPTURE, workers=2)
     s = 20  # person 11, series 1; procedural person 11 likewise
     pick = lambda faces: [faces.crop(s, *p) for p in POSES]  # noqa: E731
     rows = [_row(pick(real), "real HPID\nperson 11"),
             _row(pick(plain), "procedural\n(as shipped)"),
-            _row(pick(calibrated), "calibrated\ncapture"),
+            _row(pick(geometry), "calibrated\ngeometry"),
+            _row(pick(calibrated), "+ randomised studio\nand textures"),
             _row(list(randomize_crops(np.stack(pick(calibrated)), seed=1)), "+ kornia\nrandomisation")]
     header = np.full((26, rows[0].shape[1], 3), 255, np.uint8)
     for i, (t, p) in enumerate(POSES):
@@ -82,11 +85,13 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--hpid", required=True)
     parser.add_argument("--before", default="models/pose-synthetic.safetensors")
+    parser.add_argument("--after-v1", default="models/sim2real-pose-v1.safetensors")
     parser.add_argument("--after", default="models/sim2real-pose.safetensors")
     args = parser.parse_args()
     real = load_hpid(args.hpid)
     crops_figure(real, str(HERE / "sim2real_crops.png"))
-    pose_figure(real, {"before: heads as shipped": args.before, "after: sim-to-real set": args.after},
+    pose_figure(real, {"before: heads as shipped": args.before, "after: sim2real-pose-v1": args.after_v1,
+                       "after: sim2real-pose (main job)": args.after},
                 str(HERE / "sim2real_pose.png"))
 
 

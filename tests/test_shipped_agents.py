@@ -18,12 +18,13 @@ SHIPPED = [
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
-    ("sim2real-pose.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (4.99, 16.38, 12.87), (6.47, 12.81, 13.65)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (4.33, 20.46, 6.27), (7.21, 12.36, 5.58)),
+    ("sim2real-pose.safetensors", "hpid", "lookup", (3.68, 20.46, 7.59), (5.67, 15.84, 4.68)),
+    ("sim2real-pose-v1.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
     ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.75, 2.16), (15.10, 3.62, 2.50)),
-    # trained on the randomised live heads from sim2real-pose's trunk (no real pixel), flown at the real billboard
+    # trained on the randomised live heads from sim2real-pose-v1's trunk (no real pixel), flown at the real billboard
     ("ppo-sim2real.safetensors", "hpid", "mujoco", (6.12, 18.67, 8.65), (4.71, 20.78, 7.69)),
 ]
 
@@ -45,10 +46,14 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
 
 
 
-def test_sim2real_pose_regressor_reads_real_faces(faces):
+@pytest.mark.parametrize("name, train_mae, test_mae", [
+    ("sim2real-pose.safetensors", (16.90, 13.29), (14.61, 12.68)),  # inside the 15 / 15 milestone
+    ("sim2real-pose-v1.safetensors", (19.45, 16.02), (18.85, 15.11)),
+])
+def test_sim2real_pose_regressor_reads_real_faces(faces, name, train_mae, test_mae):
     """Its mean abs error on every grid image of the real persons 1-10 and 11-15 (no real pixel in training)."""
     from mjfrontal.agents.pose import load_pose_net, pose_errors
 
-    net = load_pose_net(MODELS / "sim2real-pose.safetensors")
-    assert pose_errors(net, faces, tuple(range(20))) == pytest.approx((19.45, 16.02), abs=0.005)
-    assert pose_errors(net, faces, tuple(range(20, 30))) == pytest.approx((18.85, 15.11), abs=0.005)
+    net = load_pose_net(MODELS / name)
+    assert pose_errors(net, faces, tuple(range(20))) == pytest.approx(train_mae, abs=0.005)
+    assert pose_errors(net, faces, tuple(range(20, 30))) == pytest.approx(test_mae, abs=0.005)

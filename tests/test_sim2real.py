@@ -139,3 +139,16 @@ def test_sim2real_set_holds_out_persons_with_their_own_randomised_copies(synthet
         Sim2RealRecipe(held_out_sessions=-1)
     with pytest.raises(ValueError, match="held_out"):
         Sim2RealRecipe(held_out=15)
+
+
+def test_the_main_jobs_set_is_the_documented_recipe():
+    """What docs/sim2real.md says the main job trains on: the calibrated geometry, a randomised studio per
+    series on textured skin, 8 kornia sessions, 2 held-out persons of each of 3 exports."""
+    from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY, Sim2RealRecipe
+
+    recipe = Sim2RealRecipe()
+    assert (recipe.seeds, recipe.sessions, recipe.held_out, recipe.held_out_sessions) == ((0, 1, 2), 8, 2, 2)
+    assert recipe.capture == SIM2REAL_CAPTURE
+    assert (SIM2REAL_GEOMETRY.tilt_gain, SIM2REAL_GEOMETRY.box_shift, SIM2REAL_GEOMETRY.box_raise) == (0.6, 0.15, 0.09)
+    assert SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, randomize=True, texture=1.0)
+    assert not SIM2REAL_GEOMETRY.randomize and SIM2REAL_GEOMETRY.texture == 0.0

@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from mjfrontal.data.sim2real import SIM2REAL_CAPTURE
+from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY
 from mjfrontal.data.synthetic import Studio, subject
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.data.synthetic.parts import build
@@ -67,8 +67,9 @@ def test_the_default_capture_is_untextured_and_keeps_its_cache_keys():
     assert Capture().texture == 0.0 and Capture().is_default
     # the keys every capture had before textures existed (existing cache folders stay valid)
     assert Capture().key() == "a88b798a5a"
-    assert SIM2REAL_CAPTURE.key() == "42268dcb07"
-    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, texture=1.0).key() != SIM2REAL_CAPTURE.key()
+    assert SIM2REAL_GEOMETRY.key() == "42268dcb07"
+    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, texture=1.0).key() != SIM2REAL_GEOMETRY.key()
+    assert SIM2REAL_CAPTURE.key() == "2edf0c0085"  # the geometry, randomised studios and textures
     assert Capture(texture=1).key() == TEXTURED.key() and not TEXTURED.is_default
     with Studio(subject(5)) as plain:
         assert plain.model.ntex == 1  # the backdrop only

@@ -10,7 +10,7 @@ selection, and a checkpoint is chosen for persons and looks it has not seen.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -22,15 +22,17 @@ from .synthetic.dataset import PERSONS, load_synthetic
 
 # Calibrated on the real persons 1-10 only (docs/sim2real.md says how): heads turn less in tilt than the
 # marker they look at, and the HPID's face box sits further towards the back of the head at profile, and
-# higher on the head, than the box round our face points.
-SIM2REAL_CAPTURE = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
+# higher on the head, than the box round our face points. Each series is shot in its own randomised studio
+# (lamps, wall) on procedural skin and hair textures.
+SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
+SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, randomize=True, texture=1.0)
 
 
 @dataclass(frozen=True)
 class Sim2RealRecipe:
     seeds: tuple[int, ...] = (0, 1, 2)  # procedural exports, PERSONS persons each
     capture: Capture = field(default_factory=lambda: SIM2REAL_CAPTURE)
-    sessions: int = 2  # randomised copies of every training series
+    sessions: int = 8  # randomised copies of every training series
     strength: float = 1.0  # of the kornia randomisation
     held_out: int = 2  # last persons of each export: the test split
     # randomised copies of each held-out series in the test split: the unrandomised held-out persons saturate

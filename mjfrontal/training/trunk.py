@@ -14,7 +14,7 @@ from pathlib import Path
 from ..agents.pose import PoseConfig, save_pose_net, train_pose_regressor
 from ..agents.trunk import trunk_tensors
 
-# models/sim2real-pose.safetensors' setting: 12 epochs over the set's ~21,000 train images
+# 12 epochs over the set's train images; the main job's trunk ships as models/sim2real-pose.safetensors
 TRUNK_CONFIG = PoseConfig(epochs=12)
 
 
