@@ -43,14 +43,14 @@ def _row(crops: list[np.ndarray], label: str, cell: int = 96) -> np.ndarray:
 def crops_figure(real, out: str) -> None:
     plain = load_synthetic()
     geometry = load_synthetic(capture=SIM2REAL_GEOMETRY, workers=2)
-    calibrated = load_synthetic(capture=SIM2REAL_CAPTURE, workers=2)
+    studio = load_synthetic(capture=SIM2REAL_CAPTURE, workers=2)
     s = 20  # person 11, series 1; procedural person 11 likewise
     pick = lambda faces: [faces.crop(s, *p) for p in POSES]  # noqa: E731
     rows = [_row(pick(real), "real HPID\nperson 11"),
             _row(pick(plain), "procedural\n(as shipped)"),
             _row(pick(geometry), "calibrated\ngeometry"),
-            _row(pick(calibrated), "+ randomised studio\nand textures"),
-            _row(list(randomize_crops(np.stack(pick(calibrated)), seed=1)), "+ kornia\nrandomisation")]
+            _row(pick(studio), "+ randomised studio\nand textures"),
+            _row(list(randomize_crops(np.stack(pick(studio)), seed=1)), "+ kornia\nrandomisation")]
     header = np.full((26, rows[0].shape[1], 3), 255, np.uint8)
     for i, (t, p) in enumerate(POSES):
         cv2.putText(header, f"{t:+d},{p:+d}", (LABEL_W + 96 * i + 14, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,

@@ -148,7 +148,6 @@ def test_the_main_jobs_set_is_the_documented_recipe():
 
     recipe = Sim2RealRecipe()
     assert (recipe.seeds, recipe.sessions, recipe.held_out, recipe.held_out_sessions) == ((0, 1, 2), 8, 2, 2)
-    assert recipe.capture == SIM2REAL_CAPTURE
-    assert (SIM2REAL_GEOMETRY.tilt_gain, SIM2REAL_GEOMETRY.box_shift, SIM2REAL_GEOMETRY.box_raise) == (0.6, 0.15, 0.09)
-    assert SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, randomize=True, texture=1.0)
-    assert not SIM2REAL_GEOMETRY.randomize and SIM2REAL_GEOMETRY.texture == 0.0
+    assert SIM2REAL_GEOMETRY == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
+    assert recipe.capture == SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09,
+                                                         randomize=True, texture=1.0)
