@@ -34,6 +34,12 @@ def _bn(c: int, seed: int) -> nn.BatchNorm2d:
     return bn
 
 
+def _fold_bn_correctly_rounded(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
+    """``_fold_bn`` with the sqrt taken in float64 and rounded once to float32 (correctly rounded)."""
+    scale = bn.weight / (bn.running_var + bn.eps).double().sqrt().float()
+    return conv.weight * scale.reshape(-1, 1, 1, 1), (conv.bias - bn.running_mean) * scale + bn.bias
+
+
 @pytest.mark.parametrize("c, h", SHAPES)
 def test_bn_relu_pool_matches_torch_float32(c, h):
     ref_bn, bn = _bn(c, 0), _bn(c, 0)
@@ -181,10 +187,14 @@ def test_conv_weights_fold_batch_norm_as_torch_does(dtype):
         with torch.no_grad():
             w_ref, b_ref = _fold_bn(conv, bn)
             w_ref = kernels.s2d_weight(w_ref) if s2d else w_ref
-        # torch's vectorised sqrt (SLEEF, 0.5001 ulp) may round the scale differently: a last bit at most
+            w_exact, b_exact = _fold_bn_correctly_rounded(conv, bn)
+            w_exact = kernels.s2d_weight(w_exact) if s2d else w_exact
+        # torch's expression, in the same order, with a correctly rounded sqrt: bit for bit on every CPU
+        assert torch.equal(w, w_exact.to(dtype)) and torch.equal(b, b_exact.to(dtype))
+        # torch's vectorised sqrt (SLEEF, 0.5001 ulp) may round a scale differently, in a few channels on one CPU
+        # and a sixth of them on another (AVX-512): a last bit of the scale, then the product's rounding
         for ours, theirs in ((w, w_ref.to(dtype)), (b, b_ref.to(dtype))):
-            torch.testing.assert_close(ours, theirs, rtol=2 * torch.finfo(dtype).eps, atol=0)
-            assert (ours != theirs).float().mean() < 0.05  # here: one channel of 64 in the last block
+            torch.testing.assert_close(ours, theirs, rtol=4 * torch.finfo(dtype).eps, atol=0)
         assert w.is_contiguous(memory_format=torch.channels_last)
         w, b = kernels.conv_weights(conv, dtype, s2d=s2d)  # no batch norm: the conv's own weights
         with torch.no_grad():
