@@ -8,8 +8,8 @@ import h5py
 import numpy as np
 import torch
 
-from .network import TableINet
-from .weights import check_finite
+from .network import TableINet, keras_preprocess
+from .weights import check_finite, check_variances, probe
 
 _CONVS = ("conv_layer_1", "conv_layer_2", "conv_layer_3")
 _BNS = ("batch_norm_layer_1", "batch_norm_layer_2", "batch_norm_layer_3")
@@ -53,6 +53,7 @@ def load_keras_weights(path: str | os.PathLike) -> TableINet:
         for module, tensors in state.items():
             for attr, value in tensors.items():
                 getattr(module, attr).copy_(torch.from_numpy(np.ascontiguousarray(value)))
+    probe(net, keras_preprocess, path, KerasWeightsError)
     return net.eval()
 
 
@@ -61,8 +62,13 @@ def _weight(group: h5py.Group, path: Path, layer: str, weight: str, shape: tuple
     if key not in group:
         raise KerasWeightsError(f"{path}: missing weight '{key}' (expected the Table I network of "
                                 "passalis/drone_frontal_rl)")
-    value = np.asarray(group[key], dtype=np.float32)
+    value = group[key]
+    if not isinstance(value, h5py.Dataset) or value.dtype != np.float32:
+        got = value.dtype if isinstance(value, h5py.Dataset) else "a group"
+        raise KerasWeightsError(f"{path}: weight '{key}' is {got}, expected float32 (not cast)")
+    value = np.asarray(value)
     if value.shape != shape:
         raise KerasWeightsError(f"{path}: weight '{key}' has shape {value.shape}, expected {shape}")
     check_finite({key: value}, path, KerasWeightsError)
+    check_variances({key: value}, path, KerasWeightsError)
     return value

@@ -11,7 +11,7 @@ import numpy as np
 import torch
 
 from ..agents.policies import QNetworkAgent
-from ..agents.weights import check_finite
+from ..agents.weights import check_finite, probe
 from ..extras import require
 from ..files import atomic_write
 
@@ -70,6 +70,7 @@ def export_onnx(agent: QNetworkAgent, path: str | os.PathLike) -> Path:
     """Write ``agent`` (network + preprocessing, eval mode) as an ONNX graph; written atomically."""
     require("onnx", "deploy", "the ONNX export")  # torch's exporter writes through it
     path = Path(path)
+    probe(agent.net, agent.preprocess, agent.name, ValueError)  # (its loader probed it too: an agent built in code)
     example = torch.zeros(1, 64, 64, 3, dtype=torch.uint8)
     with atomic_write(path) as tmp, torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the mean vector is a constant: as intended
@@ -114,6 +115,21 @@ class OnnxAgent:
         except Exception as exc:  # onnxruntime raises its own types for missing or malformed files
             raise ValueError(f"{path}: not a loadable ONNX model ({exc})") from None
         self.name = name or f"onnx:{Path(path).name}"
+        self._probe(path)
+
+    def _probe(self, path) -> None:
+        """Refuse a model whose Q-values are not finite on a blank or a random frame (finite initializers can
+        still overflow), as the other loaders do."""
+        rng = np.random.default_rng(0)
+        for frame, obs in (("a blank", np.zeros((64, 64, 3), np.uint8)),
+                           ("a random", rng.integers(0, 256, (64, 64, 3), dtype=np.uint8))):
+            try:
+                q = np.asarray(self.q_values(obs))
+            except Exception as exc:  # onnxruntime's own types: a graph whose input is not (1, 64, 64, 3) uint8
+                raise ValueError(f"{path}: does not run on a (1, 64, 64, 3) uint8 frame ({exc})") from None
+            if not np.isfinite(q).all():
+                raise ValueError(f"{path}: the network's outputs are not finite on {frame} frame; refusing "
+                                 "weights that overflow")
 
     def q_values(self, obs: np.ndarray) -> np.ndarray:
         return self.session.run(None, {"obs": np.ascontiguousarray(obs, dtype=np.uint8)[None]})[0][0]

@@ -22,7 +22,7 @@ import numpy as np
 import torch
 from safetensors.torch import save_file
 
-from ..agents.weights import check_finite, load_tensors
+from ..agents.weights import check_finite, check_tensors, load_tensors
 
 VERSION = 1
 FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
@@ -222,8 +222,11 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
 
 def _restore_networks(model, file: Path) -> None:
     nets = _load_tensors(file)
+    pairs = (("q_net", model.q_net), ("q_net_target", model.q_net_target))
+    expected = {f"{name}.{k}": v for name, net in pairs for k, v in net.state_dict().items()}
+    check_tensors(nets, expected, file, CheckpointError, what="the configured networks")
     try:
-        for name, net in (("q_net", model.q_net), ("q_net_target", model.q_net_target)):
+        for name, net in pairs:
             net.load_state_dict({k[len(name) + 1:]: v for k, v in nets.items() if k.startswith(name + ".")})
     except RuntimeError as exc:
         raise CheckpointError(f"{file}: does not fit the network ({exc})") from exc
