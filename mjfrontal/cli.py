@@ -12,7 +12,9 @@ from .data.sources import DATASETS
 from .envs.backends import BACKENDS
 from .envs.crop import CROPS, FALLBACKS
 from .extras import MissingExtraError
-from .files import atomic_write
+from .files import atomic_write, check_output, check_output_dir
+
+VIDEO_SUFFIXES = (".mp4",)  # imageio's FFMPEG writer, libx264 in an MP4 container
 
 
 def _add_data_args(p: argparse.ArgumentParser) -> None:
@@ -79,6 +81,7 @@ def _evaluate(args: argparse.Namespace) -> int:
 
     import torch
 
+    out = check_output(args.json, "--json")  # before the evaluation, not after it
     torch.set_num_threads(1)  # one observation at a time: a single thread is fastest and leaves the rest free
     agents = [make_agent(spec, tuple(args.target)) for spec in args.agent]  # bad specs fail before the data loads
     if args.baselines:
@@ -97,7 +100,6 @@ def _evaluate(args: argparse.Namespace) -> int:
                                                     "seed": args.seed, "backend": args.backend,
                                                     "data": faces.source, **crop_report, **_task_kwargs(args)},
               "dataset": dataset, "results": as_dicts(results)}
-    out = Path(args.json)
     with atomic_write(out) as tmp:
         tmp.write_text(json.dumps(report, indent=2))
     print(f"\nwrote {out}", file=sys.stderr)
@@ -123,10 +125,12 @@ def _track(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
     from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
-    from .evaluation.tracking import plot_tracking, track, write_tracking_csv
+    from .evaluation.tracking import FIGURE_SUFFIXES, plot_tracking, track, write_tracking_csv
 
     import torch
 
+    out = check_output(args.out, "--out", FIGURE_SUFFIXES)
+    check_output(out.with_suffix(".csv"), "--out (its CSV)")
     torch.set_num_threads(1)
     agents = [make_agent(spec) for spec in args.agent]
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
@@ -136,7 +140,6 @@ def _track(args: argparse.Namespace) -> int:
     print("| agent | head motion | speed (°/step) | steady |tilt| (°) | steady |pan| (°) |\n|---|---|---:|---:|---:|")
     for r in results:
         print(f"| {r.agent} | {r.head_motion} | {r.head_speed:g} | {r.steady_tilt:.2f} | {r.steady_pan:.2f} |")
-    out = Path(args.out)
     data = "HPID" if faces.heads is None else "procedural heads"
     title = f"{data}, {args.split} persons, {args.backend} backend: the head turns ({args.head_motion})"
     print(f"\nwrote {plot_tracking(results, out, title)} and "
@@ -144,8 +147,20 @@ def _track(args: argparse.Namespace) -> int:
     return 0
 
 
+def _freezes(part: str) -> bool:
+    """Whether ``part`` is a --freeze value that keeps layers fixed (an unknown one is named by DQNConfig)."""
+    from .agents.fast_dqn import FREEZE
+
+    return part in FREEZE and part != "none"
+
+
 def _sweep(args: argparse.Namespace) -> int:
     from .training.sweep import run_sweep
+
+    check_output_dir(args.out, "--out")
+    if args.freeze is not None and args.init_from is None and _freezes(args.freeze):
+        raise ValueError(f"argument --freeze: {args.freeze} needs --init-from (the network whose layers it keeps "
+                         "fixed); without one, random layers would be frozen")
 
     overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
                                    "eval_episodes": args.eval_episodes, "backend": args.train_backend,
@@ -175,6 +190,7 @@ def _export_onnx(args: argparse.Namespace) -> int:
     from .agents.policies import QNetworkAgent
     from .deploy import export_onnx  # also registers make_agent's .onnx loader
 
+    check_output(args.out, "--out", (".onnx",))
     agent = make_agent(args.agent)
     if not isinstance(agent, QNetworkAgent):
         raise ValueError(f"--agent {args.agent!r} is not a Q-network agent (expected keras:PATH or a DQN .safetensors)")
@@ -192,6 +208,7 @@ def _video(args: argparse.Namespace) -> int:
 
     if args.backend != "mujoco":
         raise ValueError("videos show the flown scene: --backend must be mujoco")
+    check_output(args.out, "--out", VIDEO_SUFFIXES)  # an .avi would get MP4 bytes
     agent = make_agent(args.agent, tuple(args.target))
     faces = load_faces(hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir)
     env_class = FrontalShotContinuousEnv if getattr(agent, "continuous", False) else FrontalShotEnv

@@ -15,12 +15,16 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 import numpy as np  # noqa: E402
 
 from ..envs.continuous import FrontalShotContinuousEnv  # noqa: E402
 from ..envs.frontal_shot import FrontalShotEnv  # noqa: E402
 from ..files import atomic_write  # noqa: E402
 from .protocol import PAPER_SEED, run_episodes, start_options  # noqa: E402
+
+# the figure formats matplotlib writes (png, pdf, svg, ...), as ".png": what --out may end in
+FIGURE_SUFFIXES = tuple(sorted("." + ext for ext in FigureCanvasBase.get_supported_filetypes()))
 
 
 @dataclass(frozen=True)
@@ -71,8 +75,8 @@ def plot_tracking(results: list[Tracking], out_png: str | os.PathLike, title: st
     fig.suptitle(title or "tracking a moving head")
     fig.tight_layout()
     out = Path(out_png)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(out, dpi=110)
+    with atomic_write(out) as tmp:
+        fig.savefig(tmp, format=out.suffix[1:].lower(), dpi=110)
     plt.close(fig)
     return out
 

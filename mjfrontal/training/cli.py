@@ -10,6 +10,7 @@ from ..agents.fast_dqn import FREEZE
 from ..arguments import TargetAction, count, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
+from ..files import check_output_dir
 from .config import PRESETS, DQNConfig, get_preset
 
 DESCRIPTION = ("Train the paper's DQN agent on the discrete env (train split), evaluating every --eval-every "
@@ -137,6 +138,10 @@ def run(args: argparse.Namespace) -> int:
     from .dqn import train_dqn
 
     config = config_from_args(args)  # bad settings fail before the data loads
+    check_output_dir(out_dir(args), "--out")
+    if config.freeze != "none" and config.init_from is None and not fits_own_trunk(args):
+        raise ValueError(f"argument --freeze: {config.freeze} needs --init-from (the network whose layers it keeps "
+                         "fixed); without one, random layers would be frozen")
     dataset, real = dataset_of(args), None
     if dataset == "sim2real":
         from ..data.hpid import load_hpid, resolve_path

@@ -230,3 +230,10 @@ def bf16_supported() -> bool:
     except OSError:
         return False
     return "avx512_bf16" in flags or "amx_bf16" in flags
+
+
+def check_freeze(config: DQNConfig) -> None:
+    """Refuse ``freeze`` without ``init_from``: it would keep random layers fixed and train, without a word."""
+    if config.freeze != "none" and not config.init_from:
+        raise ValueError(f"freeze={config.freeze!r} needs init_from (the network whose layers it keeps fixed); "
+                         "without one, random layers would be frozen")

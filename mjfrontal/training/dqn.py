@@ -35,7 +35,7 @@ from ..agents.policies import QNetworkAgent
 from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
-from .config import DQNConfig, torch_threads
+from .config import DQNConfig, check_freeze, torch_threads
 from .cycle import Evaluations
 from .logs import LOG_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
 from .weights import average_qnets, rgb01_preprocess, save_qnet
@@ -261,6 +261,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     to ``real_hpid.csv``); it never picks the checkpoint."""
     out_dir = Path(out_dir)
     config = config.resolved()
+    check_freeze(config)
     if resume:
         _check_resumable(config, out_dir)
         ckpt = latest_checkpoint(out_dir)

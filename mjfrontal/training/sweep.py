@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 
 from ..extras import require
-from ..files import atomic_write
-from .config import get_preset
+from ..files import atomic_write, check_output_dir
+from .config import check_freeze, get_preset
 from .logs import TABLE3_FIELDS
 
 METRICS = TABLE3_FIELDS[1:]
@@ -58,16 +58,16 @@ def run_sweep(presets: list[str], seeds: list[int], out_dir: str | os.PathLike, 
     Returns {"rows": every Table III row with preset and seed, "summary": the markdown of summary.md}.
     Without Ray Tune installed: :class:`~mjfrontal.extras.MissingExtraError`, naming the sweep extra.
     """
-    ray = require("ray", "sweep", "the sweep")
-    tune = require("ray.tune", "sweep", "the sweep")
     if not presets or not seeds:
         raise ValueError(f"a sweep needs at least one preset and one seed, got presets={presets}, seeds={seeds}")
     overrides = dict(overrides or {})
     if hpid is None and dataset != "synthetic":
         hpid = os.environ.get("MJFRONTAL_HPID")  # read here: a cluster's workers may not share this env
-    for preset in presets:  # bad presets or overrides fail here, not inside a worker
-        get_preset(preset, seed=seeds[0], **overrides)
-    out = Path(out_dir).resolve()
+    for preset in presets:  # bad presets or overrides fail here, not inside a worker, and before Ray is imported
+        check_freeze(get_preset(preset, seed=seeds[0], **overrides))
+    out = check_output_dir(out_dir, "out_dir").resolve()
+    ray = require("ray", "sweep", "the sweep")
+    tune = require("ray.tune", "sweep", "the sweep")
     out.mkdir(parents=True, exist_ok=True)
     started_ray = not ray.is_initialized()
     if started_ray:
