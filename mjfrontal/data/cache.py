@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..files import follow_umask
+
 try:
     import fcntl
 except ImportError:  # not POSIX: installs are then not serialised (a damaged entry's replacement may race)
@@ -163,6 +165,7 @@ def build_folder(folder: Path, fill: Callable[[Path], dict]) -> None:
     tmp = new_temp(folder)
     try:
         seal(tmp, fill(tmp))
+        follow_umask(tmp)  # mkdtemp's 0700, safetensors' 0600: the user's umask instead
         install(tmp, folder)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)

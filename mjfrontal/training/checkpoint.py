@@ -23,6 +23,7 @@ import torch
 from safetensors.torch import save_file
 
 from ..agents.weights import check_finite, check_tensors, load_tensors
+from ..files import follow_umask
 
 VERSION = 1
 FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
@@ -121,6 +122,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
     for name in FILES:
         with open(tmp / name, "rb") as f:
             os.fsync(f.fileno())
+    follow_umask(tmp)  # safetensors writes 0600: the user's umask instead
     replaced = _hide(final) if final.exists() else None
     os.rename(tmp, final)
     if replaced is not None:

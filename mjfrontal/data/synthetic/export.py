@@ -16,6 +16,7 @@ from typing import Callable
 import cv2
 from tqdm.auto import tqdm
 
+from ...files import follow_umask
 from ..grid import POSES, SERIES_PER_PERSON
 from .capture import DEFAULT_CAPTURE, Capture
 from .head import series_variant, subject
@@ -73,6 +74,7 @@ def export_hpid(out: str | os.PathLike, persons: int = 15, seed: int = 0, progre
                 pool.join()
         if out.exists():
             out.rmdir()  # checked empty above
+        follow_umask(tmp)  # not mkdtemp's 0700
         tmp.rename(out)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
