@@ -53,7 +53,10 @@ def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, 
     with open(tmp_path / "run" / "real_hpid.csv") as f:
         real = list(csv.DictReader(f))
     assert [int(r["step"]) for r in real] == [r["step"] for r in table]
-    assert any(abs(float(r["test_tilt"]) - t["test_tilt"]) > 1e-6 for r, t in zip(real, table))  # another set
+    # another set: some row differs (not necessarily in the tilt: a 600-step agent may end every test episode
+    # of both sets at the same tilt, as it did on an AVX-512 CPU, and differ in the pan)
+    columns = [f"{split}_{m}" for split in ("train", "test") for m in ("reward", "tilt", "pan")]
+    assert any(abs(float(r[c]) - t[c]) > 1e-6 for r, t in zip(real, table) for c in columns)
     best_weights = (tmp_path / "run" / "best.safetensors").read_bytes()
     assert best_weights == (tmp_path / "run" / "weights" / f"step_{int(best['step']):07d}.safetensors").read_bytes()
     assert np.isfinite([r["test_reward"] for r in table]).all()
