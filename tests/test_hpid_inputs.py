@@ -12,6 +12,7 @@ import numpy as np
 import pytest
 
 from mjfrontal.data import FaceSet, HPIDError, load_hpid, split_series
+from mjfrontal.data.hpid import read_jpeg
 from mjfrontal.envs import FrontalShotEnv
 
 
@@ -54,6 +55,46 @@ def test_padding_after_the_end_marker_is_accepted(hpid_path, tmp_path):
     _one_person_with(hpid_path, tmp_path / "hpid", lambda data: data + b"\0" * 16)
     faces = load_hpid(tmp_path / "hpid", cache_dir=tmp_path / "cache", progress=False)
     assert faces.n_series == 2
+
+
+SOURCES = ["synthetic_hpid", "hpid_path"]  # the procedural heads' export (a fresh clone has it) and the real HPID
+
+
+def _cut_with_end_marker(data: bytes) -> bytes:
+    return data[:len(data) // 2] + b"\xff\xd9"  # ends in FF D9 as a sound file does
+
+
+@pytest.mark.parametrize("source", SOURCES)
+@pytest.mark.parametrize("damage, message", [
+    (_cut_with_end_marker, "corrupt JPEG data (libjpeg: Corrupt JPEG data: premature end of data segment)"),
+    (lambda data: data[:3000] + b"\0" * 500 + data[3500:], "corrupt JPEG data (libjpeg: Corrupt JPEG data"),
+    (lambda data: data + b"trailing", "8 byte(s) after the end-of-image marker FF D9 (the image itself is complete)"),
+    (lambda data: data[:2000], "truncated JPEG (2000 bytes, no end-of-image marker FF D9 at the end"),
+], ids=["cut-then-FFD9", "zeroed-run", "trailing-bytes", "cut"])
+def test_a_damaged_jpeg_is_refused_with_its_own_wording(source, damage, message, request, tmp_path):
+    jpg = _one_person_with(request.getfixturevalue(source), tmp_path / "hpid", damage)
+    with pytest.raises(HPIDError, match=re.escape(f"{jpg}: {message}")):
+        load_hpid(tmp_path / "hpid", cache_dir=tmp_path / "cache", progress=False)
+    assert not (tmp_path / "cache").exists() or not any((tmp_path / "cache").iterdir()), "nothing cached"
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_the_corrupt_file_is_one_opencv_alone_takes(source, request, tmp_path):
+    """The premise: OpenCV decodes the file cut and closed with FF D9, its lower rows grey (libjpeg's warning
+    printed, not raised)."""
+    jpg = _one_person_with(request.getfixturevalue(source), tmp_path / "hpid", _cut_with_end_marker)
+    image = cv2.imread(str(jpg))
+    assert image is not None and image.shape == (288, 384, 3)
+
+
+@pytest.mark.parametrize("source", SOURCES)
+def test_sound_files_decode_to_opencvs_pixels(source, request):
+    """The strict check decides only whether a file is read: the pixels stay OpenCV's, bit for bit (the shipped
+    numbers rest on them)."""
+    files = sorted(request.getfixturevalue(source).glob("Person*/*.jpg"))
+    assert len(files) == 15 * 2 * 93
+    for path in files[::97]:
+        assert np.array_equal(read_jpeg(path), cv2.imread(str(path), cv2.IMREAD_COLOR)), path
 
 
 def test_every_real_hpid_file_passes(faces):

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import simplejpeg
 from tqdm.auto import tqdm
 
 from .cache import cache_root, load_or_build
@@ -143,14 +144,27 @@ def crop_face(image_bgr: np.ndarray, box: tuple[int, int, int, int], where: Path
 
 
 def read_jpeg(path: Path) -> np.ndarray:
-    """The BGR image of a complete JPEG file. OpenCV decodes a truncated JPEG without an error (the rows it
-    lacks come out grey), so the file must also run from the start-of-image marker to the end-of-image
-    marker (FF D8 ... FF D9; NUL padding after it is allowed)."""
+    """The BGR image of a sound JPEG file, decoded by OpenCV. OpenCV decodes a damaged JPEG without an error
+    (libjpeg only prints "Corrupt JPEG data: premature end of data segment" and the rows it lacks come out
+    grey), so the file is first decoded strictly by libjpeg-turbo (simplejpeg, ``strict=True``: a libjpeg
+    warning is an error), naming the file: a file cut short, corrupt data (even one that still ends in FF D9),
+    and bytes after the end-of-image marker FF D9 (NUL padding is allowed) each get their own message."""
     data = path.read_bytes()
     if data[:2] != b"\xff\xd8":
         raise HPIDError(f"{path}: not a decodable JPEG image (it does not start with the JPEG marker FF D8)")
-    if data.rstrip(b"\0")[-2:] != b"\xff\xd9":
-        raise HPIDError(f"{path}: truncated JPEG ({len(data)} bytes, no end-of-image marker FF D9 at the end)")
+    body = data.rstrip(b"\0")
+    try:
+        simplejpeg.decode_jpeg(data, colorspace="BGR", strict=True)
+    except ValueError as exc:
+        if body[-2:] != b"\xff\xd9":
+            raise HPIDError(f"{path}: truncated JPEG ({len(data)} bytes, no end-of-image marker FF D9 at the end; "
+                            f"libjpeg: {exc})") from None
+        raise HPIDError(f"{path}: corrupt JPEG data (libjpeg: {exc}); decoded anyway it would show grey or "
+                        "garbled rows") from None
+    if body[-2:] != b"\xff\xd9":
+        extra = len(body) - (body.rfind(b"\xff\xd9") + 2)
+        raise HPIDError(f"{path}: {extra} byte(s) after the end-of-image marker FF D9 (the image itself is "
+                        "complete); a JPEG ends at FF D9 (NUL padding after it is allowed)")
     image = cv2.imdecode(np.frombuffer(data, np.uint8), cv2.IMREAD_COLOR)
     if image is None:
         raise HPIDError(f"{path}: not a decodable JPEG image")
