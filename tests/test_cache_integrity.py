@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from mjfrontal.accel import cpp_update, kernels
-from mjfrontal.data.cache import CacheDamaged, check, load_entry, load_or_build, write_entry
+from mjfrontal.data.cache import CacheDamaged, check, load_entry, load_or_build, seal, write_entry
 
 ARRAYS = {"crops": np.arange(4000, dtype=np.uint8).reshape(10, 20, 20) % 251,
           "views": np.linspace(0, 1, 3000, dtype=np.float32).reshape(30, 100)}
@@ -174,6 +174,64 @@ def test_a_damaged_kernel_library_is_built_again(tmp_path, damage):
         rebuilt = kernels.build(cache_dir=tmp_path)
     assert rebuilt == lib and check(lib.parent) is not None
     assert ctypes.CDLL(str(rebuilt)).mjf_abi_version() == kernels.ABI_VERSION
+
+
+PLANTED = {
+    # a foreign library: none of the kernels' symbols; its constructor marks that it was loaded
+    "foreign": ("#include <stdio.h>\n#include <stdlib.h>\n"
+                "__attribute__((constructor)) static void planted(void) {\n"
+                "  FILE* f = fopen(getenv(\"PLANTED_MARK\"), \"w\"); if (f) fclose(f); }\n"
+                "int foreign(void) { return 1; }\n",
+                "is not mjfrontal's kernel library: missing mjf_abi_version"),
+    # the kernels and one more entry point
+    "extra": (None, "is not mjfrontal's kernel library: unexpected mjf_planted"),
+    # the kernels of another ABI version
+    "abi": (None, f"has kernel ABI 7, expected {kernels.ABI_VERSION}"),
+}
+
+
+def _plant(kind: str, lib: Path) -> None:
+    """Replace ``lib`` by a library of ``kind`` (PLANTED), built here, and seal its folder again, as a hostile
+    hand would: the size and SHA-256 in meta.json are the planted file's."""
+    source, _ = PLANTED[kind]
+    if source is None:
+        source = kernels.SOURCE.read_text()
+        source = (source.replace("int mjf_abi_version() { return 8; }", "int mjf_abi_version() { return 7; }")
+                  if kind == "abi" else source + '\nextern "C" int mjf_planted() { return 0; }\n')
+    src = lib.parent.parent / f"planted-{kind}.cpp"
+    src.write_text(source)
+    subprocess.run([shutil.which("g++") or "c++", "-O0", "-shared", "-fPIC", "-std=c++17", "-w", str(src), "-o",
+                    str(lib)], check=True, capture_output=True)
+    src.unlink()
+    seal(lib.parent, json.loads((lib.parent / "meta.json").read_text())["meta"])
+    assert check(lib.parent) is not None  # the cache itself finds nothing wrong
+
+
+@pytest.mark.parametrize("kind", sorted(PLANTED))
+def test_a_planted_kernel_library_falls_back_to_torch(tmp_path, kind):
+    """Its symbols are read before it is loaded: a foreign or planted library is refused in one warning, and
+    everything runs on torch's modules (the flag's default turns the fused path off; no AttributeError)."""
+    _need(kernels.available(), "the fused kernels")
+    assert "return 8;" in kernels.SOURCE.read_text() and kernels.ABI_VERSION == 8
+    lib = _cached_copy(kernels.build().parent, tmp_path) / kernels.LIBRARY
+    _plant(kind, lib)
+    code = ("import warnings\nwarnings.simplefilter('always')\n"
+            "from mjfrontal import accel\nfrom mjfrontal.training import get_preset\n"
+            "assert not accel.kernels_available() and not accel.kernels_available()\n"
+            "assert get_preset('paper').resolved().fused is False\n")
+    env = {**os.environ, "MJFRONTAL_CACHE": str(tmp_path), "PLANTED_MARK": str(tmp_path / "loaded")}
+    result = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=False)
+    assert result.returncode == 0, result.stderr[-3000:]
+    warned = [line for line in result.stderr.splitlines() if "RuntimeWarning" in line]
+    assert len(warned) == 1 and str(lib) in warned[0] and PLANTED[kind][1] in warned[0], result.stderr
+    assert warned[0].endswith("; using torch's modules instead")
+    assert not (tmp_path / "loaded").exists(), "the foreign library was loaded before it was checked"
+
+
+def test_the_built_library_exports_exactly_the_kernels():
+    _need(kernels.available(), "the fused kernels")
+    found = {s for s in kernels.exported_symbols(kernels.build()) if s.startswith("mjf_")}
+    assert found == kernels.EXPORTS
 
 
 def test_a_failed_build_is_remembered_once_per_process():

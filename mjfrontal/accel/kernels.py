@@ -19,6 +19,7 @@ import platform
 import shutil
 import subprocess
 import threading
+import warnings
 from pathlib import Path
 
 import torch
@@ -118,11 +119,51 @@ class once:
         return self._run()[1] is None
 
 
+# the C entry points block.cpp exports, exactly (checked in the library before it is loaded)
+EXPORTS = frozenset({"mjf_abi_version", "mjf_supports_channels", "mjf_rmsprop_step",
+                     *(f"mjf_{op}_{suffix}" for op in ("forward_train", "backward_train", "pool_relu", "conv_weights",
+                                                       "images_to_nhwc", "images_to_s2d")
+                       for suffix in ("f32", "bf16"))})
+
+
+def exported_symbols(path: str | os.PathLike) -> set[str]:
+    """The dynamic symbols ``path`` defines, read by binutils' (or LLVM's) ``nm`` without loading it."""
+    nm = shutil.which("nm") or shutil.which("llvm-nm")
+    if nm is None:
+        raise KernelBuildError(f"cannot check {path} before loading it: no nm (binutils) found")
+    try:
+        result = subprocess.run([nm, "-D", "--defined-only", str(path)], capture_output=True, text=True,
+                                timeout=60, check=False)
+    except (OSError, subprocess.TimeoutExpired) as e:
+        raise KernelBuildError(f"cannot run {nm} on {path}: {e}") from e
+    if result.returncode != 0:
+        raise KernelBuildError(f"{path}: not a shared library nm can read ({result.stderr.strip()[-300:]})")
+    return {line.split()[-1] for line in result.stdout.splitlines() if len(line.split()) >= 3}
+
+
+def check_exports(path: str | os.PathLike, expected: frozenset[str] = EXPORTS, prefix: str = "mjf_") -> None:
+    """Refuse a library whose ``prefix`` symbols are not exactly ``expected`` (a foreign or planted library,
+    however its cache folder was sealed), before it is loaded and can run anything."""
+    found = {name for name in exported_symbols(path) if name.startswith(prefix)}
+    if found != expected:
+        missing, extra = sorted(expected - found), sorted(found - expected)
+        raise KernelBuildError(f"{path} is not mjfrontal's kernel library: "
+                               + "; ".join(part for part in (f"missing {', '.join(missing[:4])}" if missing else "",
+                                                            f"unexpected {', '.join(extra[:4])}" if extra else "")
+                                           if part))
+
+
 @once
 def _library() -> ctypes.CDLL:
-    lib = ctypes.CDLL(str(build()))
-    if lib.mjf_abi_version() != ABI_VERSION:
-        raise KernelBuildError(f"kernel ABI {lib.mjf_abi_version()} != {ABI_VERSION}")
+    path = build()
+    try:
+        check_exports(path)
+        lib = ctypes.CDLL(str(path))
+        if lib.mjf_abi_version() != ABI_VERSION:
+            raise KernelBuildError(f"{path} has kernel ABI {lib.mjf_abi_version()}, expected {ABI_VERSION}")
+    except (KernelBuildError, OSError) as e:
+        warnings.warn(f"mjfrontal.accel: {e}; using torch's modules instead", RuntimeWarning, stacklevel=2)
+        raise
     return lib
 
 
