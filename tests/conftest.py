@@ -34,6 +34,22 @@ def _need(path: Path, what: str) -> Path:
     return path
 
 
+# the fixtures that read ../shared; a test that uses one (directly, through another fixture, or by the name given
+# as a parameter to request.getfixturevalue) is marked `shared` (one that picks it otherwise marks itself)
+# (a module's own fixture of the same name, as test_sim_render's faces, is marked too: harmless, it passes)
+SHARED_FIXTURES = {"hpid_path", "reference_model", "faces"}
+
+
+def pytest_collection_modifyitems(items) -> None:
+    """Mark ``shared`` every test that needs ../shared: .ci/run runs ``-m shared`` once more with
+    MJFRONTAL_SHARED pointing nowhere and CI unset, where each must skip with its reason, not fail."""
+    for item in items:
+        params = getattr(getattr(item, "callspec", None), "params", {})
+        named = {v for v in params.values() if isinstance(v, str)}
+        if SHARED_FIXTURES & (set(item.fixturenames) | named):
+            item.add_marker(pytest.mark.shared)
+
+
 @pytest.fixture(scope="session")
 def hpid_path() -> Path:
     return _need(SHARED / "hpid", "the real HPID")

@@ -29,7 +29,9 @@ SHIPPED = [
 ]
 
 
-@pytest.mark.parametrize("name, data, backend, train_row, test_row", SHIPPED, ids=[s[0] for s in SHIPPED])
+@pytest.mark.parametrize("name, data, backend, train_row, test_row",
+                         [pytest.param(*s, marks=pytest.mark.shared) if s[1] == "hpid" else s for s in SHIPPED],
+                         ids=[s[0] for s in SHIPPED])  # the HPID rows read ../shared's faces
 def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, request):
     path = MODELS / name
     assert path.stat().st_size < 1_000_000
