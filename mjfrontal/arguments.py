@@ -4,7 +4,10 @@ is refused where it is parsed, the message naming the flag. Below the CLI layer 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import math
+import signal
+import threading
 
 from .envs.base import check_target
 from .fields import SEED_MAX
@@ -45,3 +48,27 @@ class TargetAction(argparse.Action):
             setattr(namespace, self.dest, check_target(values, what=""))
         except (TypeError, ValueError) as exc:
             raise argparse.ArgumentError(self, str(exc)) from None
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """Within the block, SIGTERM (``kill``, a batch system's stop) raises KeyboardInterrupt('SIGTERM') in the main
+    thread as Ctrl-C does, so both stop a command at the same consistent point (see :func:`stopped`)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt(signal.Signals(signum).name)
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def stopped(exc: KeyboardInterrupt) -> tuple[str, int]:
+    """The signal that stopped a command ('SIGINT' for Ctrl-C) and the exit code a shell gives it (128 + N)."""
+    name = str(exc.args[0]) if exc.args else "SIGINT"
+    return name, 128 + int(getattr(signal, name, signal.SIGINT))

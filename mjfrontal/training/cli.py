@@ -3,11 +3,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
 from ..agents.fast_dqn import FREEZE
-from ..arguments import TargetAction, count, seed
+from ..arguments import TargetAction, count, seed, sigterm_as_interrupt, stopped
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
 from ..files import check_output_dir
@@ -171,11 +172,29 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
+def how_to_go_on(args: argparse.Namespace, command: str, argv: list[str]) -> str:
+    """After a stop: the command that resumes the run (``command`` with ``argv`` and --resume), or, with no
+    checkpoint yet, that the same command starts it again."""
+    from .checkpoint import list_checkpoints
+
+    out = out_dir(args)
+    if not list_checkpoints(out):
+        return f"{out} has no checkpoint yet: the same command starts the run again"
+    again = [*argv, *([] if "--resume" in argv else ["--resume"])]
+    return f"{out} resumes from its last checkpoint with: {command} {shlex.join(again)}"
+
+
 def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser = build_parser(prog)
+    argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
-    try:
-        return run(args)
-    except (ValueError, FileNotFoundError, FileExistsError) as exc:
-        print(f"{parser.prog}: error: {exc}", file=sys.stderr)
-        return 2
+    with sigterm_as_interrupt():
+        try:
+            return run(args)
+        except (ValueError, FileNotFoundError, FileExistsError) as exc:
+            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            name, code = stopped(exc)
+            print(f"{parser.prog}: stopped by {name}; {how_to_go_on(args, parser.prog, argv)}", file=sys.stderr)
+            return code

@@ -18,6 +18,7 @@ import math
 import os
 import shutil
 import time
+import warnings
 from pathlib import Path
 
 import torch
@@ -248,9 +249,25 @@ def _check_resumable(config: DQNConfig, out_dir: Path) -> DQNConfig:
     return saved
 
 
+# what a DQN run writes in its folder (trunk.safetensors, the main job's first stage, is not among them: kept)
+RUN_FILES = ("config.json", "log.csv", "table3.csv", "real_hpid.csv", "average.csv", "real_hpid_average.csv",
+             "best.safetensors")
+RUN_FOLDERS = ("checkpoints", "weights", "tb")
+
+
 def check_new_run(out_dir: Path) -> None:
-    if (out_dir / "config.json").exists() or list_checkpoints(out_dir):
+    """Refuse a folder that holds a run with a checkpoint (resume it, or choose another folder). One that
+    stopped before its first checkpoint (Ctrl-C in the first evaluation, a full disk, a bad --init-from) cannot
+    be resumed, so what it wrote is removed and the same command starts it again."""
+    if list_checkpoints(out_dir):
         raise FileExistsError(f"{out_dir} already holds a run: resume it (--resume) or choose another folder")
+    stale = [out_dir / n for n in RUN_FILES if (out_dir / n).exists()]
+    stale += [out_dir / n for n in RUN_FOLDERS if (out_dir / n).is_dir()]
+    if stale:
+        warnings.warn(f"{out_dir} holds a run that stopped before its first checkpoint: starting it again",
+                      RuntimeWarning, stacklevel=2)
+        for path in stale:
+            shutil.rmtree(path) if path.is_dir() else path.unlink()
 
 
 def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool = False,
@@ -264,7 +281,11 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     check_freeze(config)
     if resume:
         _check_resumable(config, out_dir)
-        ckpt = latest_checkpoint(out_dir)
+        try:
+            ckpt = latest_checkpoint(out_dir)
+        except FileNotFoundError as exc:
+            raise FileNotFoundError(f"{exc}: the run stopped before its first checkpoint; the same command "
+                                    "without --resume starts it again") from None
     else:
         check_new_run(out_dir)
     if config.init_from:
