@@ -26,6 +26,7 @@ from mjfrontal.agents.keras_import import _BNS, _CONVS, _DENSES
 from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, save_pose_net
 from mjfrontal.agents.rates import save_rate_net
 from mjfrontal.agents.weights import WeightsError, check_finite
+from mjfrontal.data.cache import seal
 from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
 from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
 from mjfrontal.training import CheckpointError, DQNConfig, get_preset, train_dqn
@@ -418,11 +419,18 @@ def _resume(config, faces, ckpt):
         env.close()
 
 
+def _reseal(ckpt) -> None:
+    """Record the checkpoint's edited files in its meta.json, as a hostile hand would: past the checksums, the
+    value checks must still refuse what they hold."""
+    seal(ckpt, json.loads((ckpt / "meta.json").read_text())["meta"])
+
+
 def _poison_safetensors(path, value: float) -> str:
     tensors = load_file(str(path))
     name = next(k for k, v in sorted(tensors.items()) if v.is_floating_point() and v.numel() > 1)
     tensors[name].view(-1)[1] = value
     save_file(tensors, str(path))
+    _reseal(path.parent)
     return name
 
 
@@ -432,6 +440,7 @@ def _rewrite_npz(path, **changes) -> None:
     for name, change in changes.items():
         change(arrays[name], arrays)
     np.savez(path, **arrays)
+    _reseal(path.parent)
 
 
 @pytest.mark.parametrize("file", ["model.safetensors", "optimizer.safetensors"])
@@ -449,6 +458,7 @@ def test_a_corrupted_checkpoint_file_keeps_its_message(checkpoint, synthetic_fac
     config, _ = checkpoint
     ckpt = _copy_checkpoint(checkpoint, tmp_path)
     (ckpt / "optimizer.safetensors").write_bytes(b"\x00" * 64)
+    _reseal(ckpt)
     with pytest.raises(CheckpointError, match=re.escape(f"{ckpt / 'optimizer.safetensors'}: corrupted safetensors")):
         _resume(config, synthetic_faces, ckpt)
 
@@ -485,6 +495,61 @@ def test_an_invalid_cache_entry_is_not_checked(checkpoint, synthetic_faces, tmp_
     n = len(valid)  # the filled entries; the rest of the cache is empty
     assert np.array_equal(model._tq_valid[:n], valid) and not model._tq_valid[n:].any()
     assert bool(torch.isnan(model._tq[row, 0]))
+
+
+def _flip(path, offset: int | None = None) -> None:
+    data = bytearray(path.read_bytes())
+    data[len(data) // 2 if offset is None else offset] ^= 0x01
+    path.write_bytes(bytes(data))
+
+
+def _edit_step(ckpt) -> None:
+    state = json.loads((ckpt / "state.json").read_text())
+    state["num_timesteps"] += 50  # valid JSON, a plausible number: another run
+    (ckpt / "state.json").write_text(json.dumps(state, indent=1))
+
+
+@pytest.mark.parametrize("damage, file, message", [
+    (lambda c: _flip(c / "model.safetensors"), "model.safetensors", "its sha256 differs from the one recorded"),
+    (lambda c: _flip(c / "optimizer.safetensors"), "optimizer.safetensors", "its sha256 differs"),
+    (_edit_step, "state.json", "recorded"),
+    (lambda c: (c / "replay.npz").write_bytes((c / "replay.npz").read_bytes()[:-100]), "replay.npz",
+     "bytes, recorded"),
+    (lambda c: (c / "meta.json").unlink(), "meta.json", "missing (the folder holds files but not their record)"),
+    (lambda c: (c / "extra.bin").write_bytes(b"x"), "extra.bin", "not in"),
+], ids=["flipped-weights", "flipped-optimizer", "edited-step", "truncated-replay", "no-record", "extra-file"])
+def test_a_damaged_checkpoint_is_refused_naming_the_file(checkpoint, synthetic_faces, tmp_path, damage, file, message):
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    damage(ckpt)
+    with pytest.raises(CheckpointError, match=re.escape(f"damaged checkpoint: {ckpt / file}: ") + ".*"
+                       + re.escape(message)):
+        _resume(config, synthetic_faces, ckpt)
+
+
+def test_a_damaged_checkpoint_offers_the_earlier_intact_one(checkpoint, synthetic_faces, tmp_path):
+    config, original = checkpoint
+    root = tmp_path / "run" / "checkpoints"
+    shutil.copytree(original.parent, root)
+    older, latest = sorted(root.iterdir())[-2:]
+    _flip(latest / "model.safetensors")
+    with pytest.raises(CheckpointError, match=re.escape(f"; {older} is intact: move {latest} away to resume from it")):
+        _resume(config, synthetic_faces, latest)
+    _resume(config, synthetic_faces, older)  # and it is
+    (older / "replay.npz").write_bytes(b"")
+    with pytest.raises(CheckpointError, match=r"model.safetensors: its sha256 differs from the one recorded "
+                                              r"\(the bytes are damaged\)$"):
+        _resume(config, synthetic_faces, latest)  # none is offered when none is intact
+
+
+def test_a_checkpoint_from_before_checksums_resumes_unchecked(checkpoint, synthetic_faces, tmp_path):
+    config, _ = checkpoint
+    ckpt = _copy_checkpoint(checkpoint, tmp_path)
+    state = json.loads((ckpt / "state.json").read_text())
+    del state["sealed"]
+    (ckpt / "state.json").write_text(json.dumps(state, indent=1))
+    (ckpt / "meta.json").unlink()  # as every checkpoint written before this change
+    assert _resume(config, synthetic_faces, ckpt).num_timesteps == 150
 
 
 def test_a_non_finite_trunk_is_refused_before_the_run_folder(synthetic_faces, tmp_path):

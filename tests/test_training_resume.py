@@ -21,6 +21,7 @@ from safetensors import safe_open
 from safetensors.torch import load_file
 
 from mjfrontal.training import get_preset, list_checkpoints, train_dqn
+from mjfrontal.data.cache import META, seal
 from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -117,7 +118,7 @@ def _assert_same_run(whole: Path, resumed: Path, stopped_at: int) -> None:
     assert [p.name for p in list_checkpoints(resumed)] == ckpts
     for name in ckpts:
         a, b = whole / "checkpoints" / name, resumed / "checkpoints" / name
-        assert sorted(p.name for p in b.iterdir()) == sorted(FILES)
+        assert sorted(p.name for p in b.iterdir()) == sorted((*FILES, META))
         sa, sb = read_state(a), read_state(b)  # counters, exploration rate, RNG states, config
         if name == f"step_{stopped_at:07d}":  # written by the shorter command: its config, its schedule's
             for key in ("config", "progress_remaining", "exploration_rate"):  # (the resume recomputes them)
@@ -147,7 +148,7 @@ def test_killed_and_stopped_runs_resume_bit_for_bit(preset, synthetic_faces, cac
             ckpts = list_checkpoints(resumed)
             assert ckpts[-1].name == f"step_{step:07d}"
             for c in ckpts:  # whatever the kill interrupted, a folder with a checkpoint's name is complete
-                assert sorted(p.name for p in c.iterdir()) == sorted(FILES)
+                assert sorted(p.name for p in c.iterdir()) == sorted((*FILES, META))
                 read_state(c)
         else:
             _train(resumed, cache_dir, *_with_total(command, step))  # the same, with --total-steps step
@@ -165,6 +166,11 @@ def test_killed_and_stopped_runs_resume_bit_for_bit(preset, synthetic_faces, cac
     assert state["n_updates"] == total - config["learning_starts"]
     assert [int(r["step"]) for r in _rows(whole / "log.csv")] == list(range(50, total + 1, 50))
     _assert_same_run(whole, resumed, stopped_at=next(step for kind, step in interruptions if kind == "stop"))
+
+
+def _reseal(ckpt: Path) -> None:
+    """Record a checkpoint's rewritten files in its meta.json (its checksums)."""
+    seal(ckpt, json.loads((ckpt / "meta.json").read_text())["meta"])
 
 
 def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
@@ -187,6 +193,7 @@ def test_target_cache_saved_and_restored(synthetic_faces, tmp_path):
             arrays = {k: data[k] for k in data.files}
         arrays["target_q"] = arrays["target_q"][:10]
         np.savez(ckpt / "replay.npz", **arrays)
+        _reseal(ckpt)  # past the checksums (a hand that edits it re-seals it too): the shape check names it
         with pytest.raises(CheckpointError, match=f"{ckpt / 'replay.npz'}: target_q is \\(10, 5\\)"):
             load_checkpoint(loaded, ckpt)
     finally:
@@ -220,6 +227,7 @@ def test_replay_npz_holds_only_the_filled_entries(synthetic_faces, tmp_path):
             out[:len(a)] = a
             return out
         np.savez(ckpt / "replay.npz", **{k: whole(v) if v.ndim and len(v) == 100 else v for k, v in arrays.items()})
+        _reseal(ckpt)
         model.replay_buffer.observations[:] = 7
         load_checkpoint(model, ckpt)
         for name, a in filled.items():

@@ -7,6 +7,7 @@ from safetensors import safe_open
 
 from mjfrontal.evaluation import evaluate
 from mjfrontal.training import get_preset, latest_checkpoint, list_checkpoints, load_qnet, train_dqn
+from mjfrontal.data.cache import META
 from mjfrontal.training.checkpoint import FILES
 from mjfrontal.training.logs import LOG_FIELDS, TABLE3_FIELDS
 
@@ -70,7 +71,7 @@ def test_checkpoints_and_weights(run):
     assert [c.name for c in ckpts] == ["step_0000200", "step_0000400"]  # keep_checkpoints=2 of 0, 200, 400
     assert latest_checkpoint(out) == ckpts[-1]
     for c in ckpts:
-        assert sorted(p.name for p in c.iterdir()) == sorted(FILES)
+        assert sorted(p.name for p in c.iterdir()) == sorted((*FILES, META))  # META: their checksums
     assert sorted(p.name for p in (out / "weights").iterdir()) == [
         "step_0000000.safetensors", "step_0000200.safetensors", "step_0000400.safetensors"]
     assert not list(out.rglob("*.pkl")) and not list(out.rglob("*.zip"))

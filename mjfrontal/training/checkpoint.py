@@ -7,6 +7,9 @@ A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
                           validity (DoubleDQN's target_cache) of those entries; numpy's global RNG keys; torch's
                           RNG state
   state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
+  meta.json               the size and SHA-256 of each of those files (``data.cache.seal``), checked on resume:
+                          a damaged file is a CheckpointError naming it (checkpoints written before it had
+                          none, and state.json says so: they resume unchecked)
 It is written into a temporary folder and renamed into place, and an old one is renamed away before it is
 deleted, so a folder with its final name is complete.
 """
@@ -16,6 +19,7 @@ import json
 import os
 import shutil
 import warnings
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -23,6 +27,7 @@ import torch
 from safetensors.torch import save_file
 
 from ..agents.weights import check_finite, check_tensors, load_tensors
+from ..data.cache import META, CacheDamaged, check, seal
 from ..files import follow_umask
 
 VERSION = 1
@@ -117,9 +122,11 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
                       "param_groups": [{k: v for k, v in g.items() if k != "params"}
                                        for g in model.policy.optimizer.state_dict()["param_groups"]]},
         "config": config,
+        "sealed": True,  # meta.json records every file's checksum
     }
     _write_json(tmp / "state.json", state)
-    for name in FILES:
+    seal(tmp, {"checkpoint": VERSION})
+    for name in (*FILES, META):
         with open(tmp / name, "rb") as f:
             os.fsync(f.fileno())
     follow_umask(tmp)  # safetensors writes 0600: the user's umask instead
@@ -207,6 +214,7 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     """
     path = Path(path)
     state = read_state(path)
+    verify_checkpoint(path, state)
     _restore_networks(model, path / "model.safetensors")
     _restore_optimizer(model.policy.optimizer, path / "optimizer.safetensors")
     arrays = _read_replay(path / "replay.npz")
@@ -220,6 +228,27 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     _restart_episode(model, state, path)
     _restore_rngs(model, state, arrays)  # last: the env's reset spends the seed the model set
     return state
+
+
+def verify_checkpoint(path: Path, state: dict) -> None:
+    """Refuse a checkpoint whose files are not the bytes its meta.json recorded (flipped, truncated, edited,
+    added or removed), naming the file and offering the newest earlier checkpoint that is intact."""
+    if not state.get("sealed") and not (path / META).exists():
+        return  # written before checkpoints recorded their checksums
+    try:
+        check(path, expect=FILES)
+    except CacheDamaged as exc:
+        older = [p for p in list_checkpoints(path.parent.parent) if p.name < path.name]  # (step_ + 7 digits)
+        intact = [p for p in older if _intact(p)]
+        offer = f"; {intact[-1]} is intact: move {path} away to resume from it" if intact else ""
+        raise CheckpointError(f"damaged checkpoint: {exc}{offer}") from None
+
+
+def _intact(path: Path) -> bool:
+    try:
+        return check(path, expect=FILES) is not None
+    except CacheDamaged:
+        return False
 
 
 def _restore_networks(model, file: Path) -> None:
@@ -249,7 +278,7 @@ def _read_replay(file: Path) -> dict[str, np.ndarray]:
     try:
         with np.load(file, allow_pickle=False) as data:
             arrays = {name: data[name] for name in data.files}
-    except (ValueError, OSError, EOFError) as exc:
+    except (ValueError, OSError, EOFError, zipfile.BadZipFile) as exc:
         raise CheckpointError(f"{file}: unreadable ({exc})") from exc
     _check_replay(arrays, file)
     return arrays
