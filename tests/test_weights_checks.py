@@ -163,3 +163,15 @@ def test_onnx_export_and_load_refuse_weights_that_overflow(tmp_path):
     with pytest.raises(ValueError, match=re.escape(f"{tmp_path / 'bad.onnx'}: the network's outputs are not finite "
                                                    "on a blank frame")):
         make_agent(str(tmp_path / "bad.onnx"))
+
+
+@pytest.mark.parametrize("save, n_outputs", SAVES, ids=IDS)
+def test_the_trunk_checks_leave_torchs_rng_as_it_was(save, n_outputs, tmp_path):
+    """load_trunk runs after the model is seeded: building the network its checks need must not draw from the
+    run's RNG (the DrQ shift and the rest of the run would change)."""
+    path = save(TableINet(n_outputs), tmp_path / "trunk.safetensors")
+    torch.manual_seed(0)
+    expected = torch.rand(4)
+    torch.manual_seed(0)
+    trunk_tensors(path)
+    assert torch.equal(torch.rand(4), expected)

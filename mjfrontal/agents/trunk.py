@@ -27,7 +27,8 @@ def trunk_tensors(path: str | os.PathLike) -> dict[str, torch.Tensor]:
     if fmt not in TRUNK_FORMATS:
         raise WeightsError(f"{path}: cannot start a trunk from format {fmt!r} "
                            f"(expected one of {sorted(TRUNK_FORMATS)})")
-    net = load_table_i(path, fmt, *_NETWORKS[fmt])
+    with torch.random.fork_rng(devices=[]):  # the checks build a network: its initial weights draw from torch's
+        net = load_table_i(path, fmt, *_NETWORKS[fmt])  # RNG, which the run (seeded before load_trunk) must keep
     state = {k: v.clone() for k, v in net.state_dict().items()}
     offset = TRUNK_FORMATS[fmt]
     if offset:
