@@ -4,6 +4,7 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from ..agents.fast_dqn import FREEZE
@@ -97,10 +98,9 @@ def out_dir(args: argparse.Namespace) -> Path:
 
 
 def dataset_of(args: argparse.Namespace) -> str:
-    """The training set: --dataset, else the HPID when a path is configured, else the sim-to-real set."""
-    from ..data.hpid import resolve_path
-
-    return args.dataset or ("hpid" if resolve_path(args.hpid) is not None else "sim2real")
+    """The training set: --dataset, else the sim-to-real set. A configured HPID (--hpid or $MJFRONTAL_HPID)
+    never chooses it: training on the real faces takes --dataset hpid."""
+    return args.dataset or "sim2real"
 
 
 def fits_own_trunk(args: argparse.Namespace) -> bool:
@@ -150,10 +150,11 @@ def run(args: argparse.Namespace) -> int:
         faces = load_faces(hpid=args.hpid, dataset=dataset, cache_dir=args.cache_dir, progress=args.progress)
     if fits_own_trunk(args):  # the recipe's first stage
         from .dqn import check_new_run
-        from .trunk import pose_trunk
+        from .trunk import TRUNK_CONFIG, pose_trunk
 
         check_new_run(out_dir(args))
-        trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, progress=args.progress)
+        trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, replace(TRUNK_CONFIG, seed=config.seed),
+                           progress=args.progress)
         config = config.replace(init_from=str(trunk))
     summary = train_dqn(config, faces, out_dir(args), resume=args.resume, progress=args.progress, real_faces=real)
     best = summary["best"]

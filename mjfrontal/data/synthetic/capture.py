@@ -34,6 +34,7 @@ class Capture:
     box_raise: float = 0.0   # and up by this many box heights
     texture: float = 0.0     # strength of the skin and hair textures; 0 is flat colours
     tilt_curve: tuple = ()   # head tilt at labels 15, 30, 60 (degrees; mirrored below 0), in place of tilt_gain
+    head_pitch: float = 0.0  # degrees the head at rest is seen from below: label tilt 0 is shot at this tilt
 
     def __post_init__(self):
         for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
@@ -55,17 +56,21 @@ class Capture:
             raise ValueError("Capture.tilt_curve must be () or the head tilts at labels 15, 30 and 60, increasing "
                              f"in (0, 90] degrees, got {curve!r}")
         object.__setattr__(self, "tilt_curve", tuple(float(v) for v in curve))
+        value = self.head_pitch
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not -30.0 <= value <= 30.0:
+            raise ValueError(f"Capture.head_pitch must be a number of degrees in [-30, 30], got {value!r}")
+        object.__setattr__(self, "head_pitch", float(value))
 
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
         """The geometric (elevation-free) pose at which the head is seen for label (tilt, pan)."""
         if not self.tilt_curve:
-            return self.tilt_gain * tilt, self.pan_gain * pan
+            return self.tilt_gain * tilt + self.head_pitch, self.pan_gain * pan
         knots = np.array([0.0, 15.0, 30.0, 60.0])
         head = np.array((0.0,) + self.tilt_curve)
         a = abs(tilt)
         # beyond 60 (the tilts of +-90 that no HPID pose series holds) the last segment goes on
         t = np.interp(a, knots, head) if a <= 60 else head[3] + (a - 60) * (head[3] - head[2]) / 30
-        return float(np.copysign(t, tilt)), self.pan_gain * pan
+        return float(np.copysign(t, tilt)) + self.head_pitch, self.pan_gain * pan
 
     def head(self, params: HeadParams) -> HeadParams:
         """The head as this capture shows it (the default: unchanged)."""
@@ -87,6 +92,8 @@ class Capture:
             del fields["texture"]  # off: the key every capture had before textures
         if not self.tilt_curve:
             del fields["tilt_curve"]  # and before the tilt curve
+        if not self.head_pitch:
+            del fields["head_pitch"]  # and before the head's pitch at rest
         return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
 
 
