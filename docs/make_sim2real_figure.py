@@ -1,13 +1,13 @@
 """The sim-to-real figures, from the real HPID (scored only) and the procedural heads.
 
 ``docs/sim2real_crops.png``: real and procedural crops at the same poses, side by side: the real HPID (person
-11, a test person), the built-in heads as they were always rendered, the calibrated geometry
+1, a development person), the built-in heads as they were always rendered, the calibrated geometry
 (``mjfrontal.data.sim2real.SIM2REAL_GEOMETRY``), the sim-to-real set's capture (``SIM2REAL_CAPTURE``: that
 geometry in a randomised studio per series, on textured skin), and its kornia-randomised copies.
 
 ``docs/sim2real_pose.png``: a pose regressor's mean predicted tilt and pan against the true ones on the real
-test persons 11-15, before (trained on the heads as shipped) and after (the sim-to-real set: the earlier
-regressor and the main job's).
+persons 1-10 (the exam persons 11-15 only with --reveal-test), before (trained on the heads as shipped) and
+after (the sim-to-real set: the earlier regressor and the main job's).
 
     python docs/make_sim2real_figure.py --hpid ../shared/hpid
 """
@@ -44,9 +44,9 @@ def crops_figure(real, out: str) -> None:
     plain = load_synthetic()
     geometry = load_synthetic(capture=SIM2REAL_GEOMETRY, workers=2)
     studio = load_synthetic(capture=SIM2REAL_CAPTURE, workers=2)
-    s = 20  # person 11, series 1; procedural person 11 likewise
+    s = 0  # person 1, series 1; procedural person 1 likewise
     pick = lambda faces: [faces.crop(s, *p) for p in POSES]  # noqa: E731
-    rows = [_row(pick(real), "real HPID\nperson 11"),
+    rows = [_row(pick(real), "real HPID\nperson 1"),
             _row(pick(plain), "procedural\n(as shipped)"),
             _row(pick(geometry), "calibrated\ngeometry"),
             _row(pick(studio), "+ randomised studio\nand textures"),
@@ -59,8 +59,9 @@ def crops_figure(real, out: str) -> None:
     print(f"wrote {out}")
 
 
-def pose_figure(real, nets: dict[str, str], out: str) -> None:
-    test = tuple(range(20, 30))
+def pose_figure(real, nets: dict[str, str], out: str, reveal_test: bool = False) -> None:
+    test = tuple(range(20, 30)) if reveal_test else tuple(range(20))
+    who = "real test persons 11-15" if reveal_test else "real persons 1-10"
     images = np.asarray(real.grid[list(test)]).reshape(-1, 64, 64, 3)
     truth = np.tile(np.array([(t, p) for t in TILTS for p in PANS], float), (len(test), 1))
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.2))
@@ -73,7 +74,7 @@ def pose_figure(real, nets: dict[str, str], out: str) -> None:
     for ax, name, values in zip(axes, ("tilt", "pan"), (TILTS, PANS)):
         ax.plot(values, values, "k--", lw=1, label="perfect")
         ax.set(xlabel=f"true {name} (°)", ylabel=f"mean predicted {name} (°)",
-               title=f"{name}, real test persons 11-15")
+               title=f"{name}, {who}")
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.tight_layout()
@@ -87,12 +88,14 @@ def main() -> None:
     parser.add_argument("--before", default="models/pose-synthetic.safetensors")
     parser.add_argument("--after-v1", default="models/sim2real-pose-v1.safetensors")
     parser.add_argument("--after", default="models/sim2real-pose.safetensors")
+    parser.add_argument("--reveal-test", action="store_true",
+                        help="the pose figure on the exam persons 11-15: once per shipped model")
     args = parser.parse_args()
     real = load_hpid(args.hpid)
     crops_figure(real, str(HERE / "sim2real_crops.png"))
     pose_figure(real, {"before: heads as shipped": args.before, "after: sim2real-pose-v1": args.after_v1,
                        "after: sim2real-pose (main job)": args.after},
-                str(HERE / "sim2real_pose.png"))
+                str(HERE / "sim2real_pose.png"), args.reveal_test)
 
 
 if __name__ == "__main__":

@@ -75,7 +75,7 @@ def _evaluate(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
     from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
-    from .evaluation import as_dicts, evaluate, markdown_table
+    from .evaluation import as_dicts, bias_table, evaluate, markdown_table
 
     import torch
 
@@ -91,9 +91,12 @@ def _evaluate(args: argparse.Namespace) -> int:
         results += evaluate(agent, splits=tuple(args.split), episodes=args.episodes, seed=args.seed,
                             steps=args.steps, faces=faces, backend=args.backend,
                             train_persons=args.train_persons, continuous=getattr(agent, "continuous", False),
-                            **env_crop, **_task_kwargs(args))
+                            every_start=args.every_start, **env_crop, **_task_kwargs(args))
     print(markdown_table(results))
-    report = {"mjfrontal": __version__, "protocol": {"episodes": args.episodes, "steps": args.steps,
+    if args.every_start:
+        print("\n" + bias_table(results))
+    protocol = "every-start" if args.every_start else "paper"
+    report = {"mjfrontal": __version__, "protocol": {"name": protocol, "episodes": args.episodes, "steps": args.steps,
                                                     "seed": args.seed, "backend": args.backend,
                                                     "data": faces.source, **crop_report, **_task_kwargs(args)},
               "dataset": dataset, "results": as_dicts(results)}
@@ -219,7 +222,12 @@ def _add_evaluate(sub) -> None:
     ev.add_argument("--train-persons", type=count, default=None,
                     help="persons in the train split (default: the paper's 10 of 15; a data set of another size "
                          "needs it)")
-    ev.add_argument("--episodes", type=count, default=500)
+    ev.add_argument("--episodes", type=count, default=500, help="episodes per split (paper: 500; not with "
+                                                                   "--every-start)")
+    ev.add_argument("--every-start", action="store_true",
+                    help="the every-start protocol: one episode from every grid start (tilt x pan) of every series "
+                         "of the split instead of --episodes sampled starts; the signed final error (the bias) is "
+                         "reported per split and per person either way")
     ev.add_argument("--steps", type=count, default=20, help="actions per episode")
     ev.add_argument("--seed", type=seed, default=12345)
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")

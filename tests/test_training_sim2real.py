@@ -34,10 +34,20 @@ def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
     args = build_parser().parse_args(["--dataset", "synthetic"])
     assert config_from_args(args).select_on == "train" and config_from_args(args).augment_shift == 0
     assert not config_from_args(args).average
-    args = build_parser().parse_args(["--hpid", "/some/hpid"])  # a path alone: train on the real faces
+    args = build_parser().parse_args(["--hpid", "/some/hpid"])  # a path only adds the real rows
+    assert dataset_of(args) == "sim2real" and config_from_args(args).select_on == "test"
+    args = build_parser().parse_args(["--dataset", "hpid"])  # training on the real faces is asked for by name
     assert dataset_of(args) == "hpid" and config_from_args(args).select_on == "train"
     with pytest.raises(ValueError, match="select_on"):
         get_preset("smoke", select_on="valid")
+
+
+def test_a_configured_hpid_never_switches_the_main_job(monkeypatch, tmp_path):
+    monkeypatch.setenv("MJFRONTAL_HPID", str(tmp_path))  # the environment variable alone, as a user may have it
+    args = build_parser().parse_args([])
+    assert dataset_of(args) == "sim2real"
+    config = config_from_args(args)
+    assert config.select_on == "test" and config.freeze == "convolutions" and config.average
 
 
 def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, cache_dir, billboard_faces):
@@ -53,7 +63,9 @@ def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, 
     with open(tmp_path / "run" / "real_hpid.csv") as f:
         real = list(csv.DictReader(f))
     assert [int(r["step"]) for r in real] == [r["step"] for r in table]
-    assert any(abs(float(r["test_tilt"]) - t["test_tilt"]) > 1e-6 for r, t in zip(real, table))  # another set
+    # the exam stays closed: the real rows are the development persons (the train split) alone
+    assert list(real[0]) == ["step", "train_reward", "train_tilt", "train_pan"]
+    assert any(abs(float(r["train_tilt"]) - t["train_tilt"]) > 1e-6 for r, t in zip(real, table))  # another set
     best_weights = (tmp_path / "run" / "best.safetensors").read_bytes()
     assert best_weights == (tmp_path / "run" / "weights" / f"step_{int(best['step']):07d}.safetensors").read_bytes()
     assert np.isfinite([r["test_reward"] for r in table]).all()
@@ -64,7 +76,15 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
                            workers=1, progress=False)
     path = pose_trunk(faces, tmp_path / "trunk.safetensors", PoseConfig(epochs=1), progress=False)
     written = path.read_bytes()
-    assert pose_trunk(faces, path, PoseConfig(epochs=1, seed=5), progress=False).read_bytes() == written  # reused
+    assert pose_trunk(faces, path, PoseConfig(epochs=1), progress=False).read_bytes() == written  # reused
+    # a trunk fit with another seed, or on another set, is refused, naming what differs
+    with pytest.raises(ValueError, match="trunk.safetensors was fit with another config.*'seed': 5"):
+        pose_trunk(faces, path, PoseConfig(epochs=1, seed=5), progress=False)
+    other = sim2real_faces(Sim2RealRecipe(seeds=(1,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+                           workers=1, progress=False)
+    with pytest.raises(ValueError, match="trunk.safetensors was fit with another data"):
+        pose_trunk(other, path, PoseConfig(epochs=1), progress=False)
+    assert path.read_bytes() == written
     config = get_preset("smoke", select_on="test", init_from=str(path), freeze="convolutions", total_steps=200,
                         eval_every=200, eval_episodes=4)
     train_dqn(config, faces, tmp_path / "run", progress=False)
@@ -73,7 +93,7 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
     assert all(torch.equal(first[k], v) for k, v in trunk.items() if k.startswith("features."))
     path.write_bytes(written[:100])  # a truncated trunk is refused, naming the file
     with pytest.raises(ValueError, match="trunk.safetensors"):
-        pose_trunk(faces, path, progress=False)
+        pose_trunk(faces, path, PoseConfig(epochs=1), progress=False)
 
 
 def test_the_checkpoints_average_is_scored_and_kept_when_it_does_as_well(tmp_path, cache_dir, billboard_faces):

@@ -1,10 +1,12 @@
 """Sim-to-real probe: train the pose regressor on procedural heads only, score it on the real HPID.
 
 No real pixel goes into training: the regressor fits the procedural heads of the given export seeds (15
-persons each) less the last two persons, who are the held-out procedural check; the real persons 1-10 and
-11-15 are only scored. Prints one JSON row (also appended to --log): the capture, the randomisation, the
-held-out procedural error and the real train/test mean abs errors, plus the slope and offset of the
-predictions against the true pose on real persons 1-10 (a regressor that transferred has slope 1, offset 0).
+persons each) less the last two persons, who are the held-out procedural check; the real persons 1-10 are
+only scored. The real persons 11-15 are the exam: they are scored only with --reveal-test, once per shipped
+model after its recipe is fixed (docs/sim2real-recipe.md). Prints one JSON row (also appended to --log): the
+capture, the randomisation, the held-out procedural error and the real persons 1-10 mean abs errors, plus the
+slope and offset of the predictions against the true pose on them (a regressor that transferred has slope 1,
+offset 0).
 
     python training/sim2real_pose_probe.py --hpid ../shared/hpid --seeds 0 1 2 --sessions 2 --epochs 12
 """
@@ -46,6 +48,8 @@ def main(argv=None) -> int:
     parser.add_argument("--nose-gain", type=float, default=1.0)
     parser.add_argument("--box-shift", type=float, default=0.0, help="box centre shift, face widths x -sin(pan)")
     parser.add_argument("--box-raise", type=float, default=0.0, help="box centre raised by this many box heights")
+    parser.add_argument("--head-pitch", type=float, default=0.0,
+                        help="degrees the head at rest is seen from below (Capture.head_pitch)")
     parser.add_argument("--texture", type=float, nargs="?", const=1.0, default=0.0,
                         help="procedural skin and hair textures of this strength in [0, 1] (bare flag: 1)")
     parser.add_argument("--sessions", type=int, default=0, help="kornia-randomised copies of each train series")
@@ -56,12 +60,15 @@ def main(argv=None) -> int:
     parser.add_argument("--tag", default="")
     parser.add_argument("--log", default=None, help="append the JSON row to this file")
     parser.add_argument("--out", default=None, help="save the regressor here (safetensors)")
+    parser.add_argument("--reveal-test", action="store_true",
+                        help="also score the real persons 11-15, the exam: once per shipped model, after its "
+                             "recipe is fixed")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     capture = Capture(tilt_gain=args.tilt_gain, pan_gain=args.pan_gain, box_scale=args.box_scale,
                       randomize=args.studio_randomize, brow_gain=args.brow_gain, nose_gain=args.nose_gain,
                       box_shift=args.box_shift, box_raise=args.box_raise, texture=args.texture,
-                      tilt_curve=tuple(args.tilt_curve))
+                      tilt_curve=tuple(args.tilt_curve), head_pitch=args.head_pitch)
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])
@@ -84,8 +91,9 @@ def main(argv=None) -> int:
            "train_s": round(trained - prepared),
            "held_out_procedural": [round(v, 2) for v in pose_errors(net, synthetic, held_out)],
            "real_persons_1_10": [round(v, 2) for v in pose_errors(net, real, tuple(range(20)))],
-           "real_persons_11_15": [round(v, 2) for v in pose_errors(net, real, tuple(range(20, 30)))],
            "slope_offset_tilt_pan": [[round(float(v), 3) for v in f] for f in fitted]}
+    if args.reveal_test:
+        row["real_persons_11_15"] = [round(v, 2) for v in pose_errors(net, real, tuple(range(20, 30)))]
     print(json.dumps(row))
     if args.log:
         with open(args.log, "a") as f:

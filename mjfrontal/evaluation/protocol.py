@@ -4,6 +4,11 @@ Starts come from ``numpy.random.RandomState(seed)``, drawn per episode in the au
 (uniform over the split), then the tilt index, then the pan index. The score is the mean episode reward and
 the mean absolute tilt and pan error after the last action.
 
+``every_start=True`` runs the every-start protocol instead: one episode from every grid start of every series
+of the split (series x 7 tilts x 13 pans, no sampling), so no draw of starts favours an agent. Both protocols
+also report the signed mean final error (the bias: an agent that stops one tilt cell short shows it there) and
+the same numbers per person.
+
 The same protocol scores the continuous env (the same grid starts, ``continuous=True``) and a moving head
 (``head_motion=...``), and two measures of how steady the shot is near frontal (the paper names the
 agent's oscillations there as a weakness), counted per episode over both axes while the error is within
@@ -19,6 +24,7 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS
+from ..data.grid import person_of
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..envs.frontal_shot import FrontalShotEnv
 
@@ -41,6 +47,21 @@ class SplitResult:
     start_abs_pan: float
     sign_changes: float = float("nan")
     reversals: float = float("nan")
+    mean_signed_tilt: float = float("nan")
+    mean_signed_pan: float = float("nan")
+    protocol: str = "paper"  # or "every-start"
+    persons: tuple = ()  # PersonResult of each person of the split
+
+
+@dataclass(frozen=True)
+class PersonResult:
+    person: int  # 1-based
+    episodes: int
+    mean_reward: float
+    mean_abs_tilt: float
+    mean_abs_pan: float
+    mean_signed_tilt: float
+    mean_signed_pan: float
 
 
 def protocol_starts(series_pool: tuple[int, ...], episodes: int, seed: int) -> list[tuple[int, int, int]]:
@@ -54,6 +75,11 @@ def start_options(series_pool: tuple[int, ...], episodes: int, seed: int) -> lis
     """The protocol's starts as ``reset`` options (degrees)."""
     return [{"series": s, "tilt": TILTS[ti], "pan": PANS[pi]}
             for s, ti, pi in protocol_starts(series_pool, episodes, seed)]
+
+
+def every_start_options(series_pool: tuple[int, ...]) -> list[dict]:
+    """Every grid start of every series of the pool, as ``reset`` options: series-major, then tilt, then pan."""
+    return [{"series": s, "tilt": t, "pan": p} for s in series_pool for t in TILTS for p in PANS]
 
 
 def run_episodes(agent, env, starts: list[dict], progress: bool = True, desc: str = "",
@@ -89,27 +115,44 @@ def steadiness(errors: np.ndarray, near: float = NEAR, tol: float = TOL) -> tupl
     return float(sign_changes.sum(axis=(1, 2)).mean()), float(reversals.sum(axis=(1, 2)).mean())
 
 
+def per_person(starts: list[dict], errors: np.ndarray, rewards: np.ndarray) -> tuple[PersonResult, ...]:
+    """The episodes' final errors and rewards grouped by the person of their start's series."""
+    persons = np.array([person_of(o["series"]) for o in starts])
+    rows = []
+    for person in sorted(set(persons.tolist())):
+        mine = persons == person
+        final = errors[mine, -1]
+        rows.append(PersonResult(person, int(mine.sum()), float(rewards[mine].mean()),
+                                 *(float(v) for v in np.abs(final).mean(axis=0)),
+                                 *(float(v) for v in final.mean(axis=0))))
+    return tuple(rows)
+
+
 def evaluate_split(agent, env, split: str, episodes: int = PAPER_EPISODES,
-                   seed: int = PAPER_SEED, progress: bool = True) -> SplitResult:
-    """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length."""
-    errors, rewards = run_episodes(agent, env, start_options(env.series_pool, episodes, seed), progress,
-                                   f"{agent.name} {split}", seed)
+                   seed: int = PAPER_SEED, progress: bool = True, every_start: bool = False) -> SplitResult:
+    """Run the protocol on the env's series pool; the env's ``max_episode_steps`` sets the episode length.
+    ``every_start``: the every-start protocol (``episodes`` is then the number of grid starts)."""
+    starts = every_start_options(env.series_pool) if every_start else start_options(env.series_pool, episodes, seed)
+    errors, rewards = run_episodes(agent, env, starts, progress, f"{agent.name} {split}", seed)
     final_err, start_err = np.abs(errors[:, -1]).mean(axis=0), np.abs(errors[:, 0]).mean(axis=0)
-    return SplitResult(agent.name, split, episodes, float(np.mean(rewards)), float(final_err[0]),
-                       float(final_err[1]), float(start_err[0]), float(start_err[1]), *steadiness(errors))
+    signed = errors[:, -1].mean(axis=0)
+    return SplitResult(agent.name, split, len(starts), float(np.mean(rewards)), float(final_err[0]),
+                       float(final_err[1]), float(start_err[0]), float(start_err[1]), *steadiness(errors),
+                       float(signed[0]), float(signed[1]), "every-start" if every_start else "paper",
+                       per_person(starts, errors, rewards))
 
 
 def evaluate(agent, splits: tuple[str, ...] = ("train", "test"), episodes: int = PAPER_EPISODES,
              seed: int = PAPER_SEED, steps: int = PAPER_STEPS, progress: bool = True, continuous: bool = False,
-             **env_kwargs) -> list[SplitResult]:
+             every_start: bool = False, **env_kwargs) -> list[SplitResult]:
     """The protocol on each split, in a fresh env per split (``env_kwargs`` go to :class:`FrontalShotEnv`, or
-    with ``continuous`` to :class:`FrontalShotContinuousEnv`)."""
+    with ``continuous`` to :class:`FrontalShotContinuousEnv`); ``every_start``: the every-start protocol."""
     env_class = FrontalShotContinuousEnv if continuous else FrontalShotEnv
     results = []
     for split in splits:
         env = env_class(split=split, max_episode_steps=steps, **env_kwargs)
         try:
-            results.append(evaluate_split(agent, env, split, episodes, seed, progress))
+            results.append(evaluate_split(agent, env, split, episodes, seed, progress, every_start))
         finally:
             env.close()
     return results
@@ -120,6 +163,18 @@ def markdown_table(results: list[SplitResult]) -> str:
             "|---|---|---:|---:|---:|---:|---:|"]
     rows += [f"| {r.agent} | {r.split} | {r.mean_reward:.2f} | {r.mean_abs_tilt:.2f} | {r.mean_abs_pan:.2f} | "
              f"{r.sign_changes:.2f} | {r.reversals:.2f} |" for r in results]
+    return "\n".join(rows)
+
+
+def bias_table(results: list[SplitResult]) -> str:
+    """The signed final error (the bias) of each result, and of each of its persons."""
+    rows = ["| agent | split | person | episodes | mean abs tilt (°) | mean abs pan (°) | signed tilt (°) | "
+            "signed pan (°) |", "|---|---|---:|---:|---:|---:|---:|---:|"]
+    for r in results:
+        rows.append(f"| {r.agent} | {r.split} | all | {r.episodes} | {r.mean_abs_tilt:.2f} | {r.mean_abs_pan:.2f} | "
+                    f"{r.mean_signed_tilt:+.2f} | {r.mean_signed_pan:+.2f} |")
+        rows += [f"| | | {p.person} | {p.episodes} | {p.mean_abs_tilt:.2f} | {p.mean_abs_pan:.2f} | "
+                 f"{p.mean_signed_tilt:+.2f} | {p.mean_signed_pan:+.2f} |" for p in r.persons]
     return "\n".join(rows)
 
 

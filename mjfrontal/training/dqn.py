@@ -37,7 +37,7 @@ from ..envs.frontal_shot import FrontalShotEnv
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, torch_threads
 from .cycle import Evaluations
-from .logs import LOG_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
+from .logs import LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
 from .weights import average_qnets, rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
@@ -146,10 +146,10 @@ class Run:
                                  faces=faces, **protocol)
         self.real = None  # the real HPID's rows: printed and kept, never used to pick a checkpoint
         if real_faces is not None:
-            table = CsvTable(out_dir / "real_hpid.csv", TABLE3_FIELDS)
+            table = CsvTable(out_dir / "real_hpid.csv", REAL_FIELDS)
             tables.append(table)
             self.real = Evaluations(out_dir, table, lambda row: table3_line(row, f"real {int(row['step']):,}"),
-                                    progress, select=None, faces=real_faces, **protocol)
+                                    progress, select=None, faces=real_faces, **(protocol | {"splits": ("train",)}))
         if resume_step is not None:
             for table in tables:
                 table.truncate(resume_step)
@@ -203,7 +203,7 @@ class Run:
                                    (self.real, "real_hpid_average.csv", "real avg")):
             if evals is None:
                 continue
-            table = CsvTable(self.out / name, TABLE3_FIELDS)
+            table = CsvTable(self.out / name, evals.table.fields)
             table.truncate(-1)  # one row, this average's
             scored = Evaluations(self.out, table, lambda row, label=label: table3_line(row, label), evals.progress,
                                  select=None, **evals.protocol)

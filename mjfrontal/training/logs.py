@@ -9,6 +9,8 @@ from ..files import atomic_write
 
 LOG_FIELDS = ("step", "episode", "episode_reward", "epsilon", "mean_q", "loss", "steps_per_s")
 TABLE3_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "test_reward", "test_tilt", "test_pan")
+# the real HPID scored beside a sim-to-real run: the development persons 1-10 only (the exam stays closed)
+REAL_FIELDS = TABLE3_FIELDS[:4]
 
 
 class CsvTable:
@@ -68,8 +70,9 @@ class Scalars:
 
 def table3_line(row: dict, label: str | None = None) -> str:
     name = label or f"{int(row['step']):,}"
-    return (f"| {name:>9} | {row['train_reward']:6.2f} | {row['train_tilt']:5.2f} | {row['train_pan']:5.2f} "
-            f"| {row['test_reward']:6.2f} | {row['test_tilt']:5.2f} | {row['test_pan']:5.2f} |")
+    test = (f"| {row['test_reward']:6.2f} | {row['test_tilt']:5.2f} | {row['test_pan']:5.2f} |"
+            if "test_reward" in row else "|      – |     – |     – |")
+    return f"| {name:>9} | {row['train_reward']:6.2f} | {row['train_tilt']:5.2f} | {row['train_pan']:5.2f} " + test
 
 
 TABLE3_HEADER = ("| step      | train reward | tilt | pan | test reward | tilt | pan |\n"
