@@ -90,7 +90,9 @@ nav:
   - Training: training.md
   - Evaluation: evaluation.md
   - Beyond the paper: beyond.md
-  - Sim-to-real: sim2real.md
+  - Sim-to-real:
+      - The recipe: sim2real-recipe.md
+      - Lab notes: sim2real.md
   - Face detector: detector.md
   - Benchmarks: benchmarks.md
   - Reproducing the paper: reproducing.md

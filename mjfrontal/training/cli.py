@@ -150,11 +150,13 @@ def run(args: argparse.Namespace) -> int:
         faces = load_faces(hpid=args.hpid, dataset=dataset, cache_dir=args.cache_dir, progress=args.progress)
     if fits_own_trunk(args):  # the recipe's first stage
         from .dqn import check_new_run
+        from .config import torch_threads
         from .trunk import TRUNK_CONFIG, pose_trunk
 
         check_new_run(out_dir(args))
-        trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, replace(TRUNK_CONFIG, seed=config.seed),
-                           progress=args.progress)
+        with torch_threads(config.resolved().torch_threads):  # as the DQN: no result depends on the cores
+            trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, replace(TRUNK_CONFIG, seed=config.seed),
+                               progress=args.progress)
         config = config.replace(init_from=str(trunk))
     summary = train_dqn(config, faces, out_dir(args), resume=args.resume, progress=args.progress, real_faces=real)
     best = summary["best"]
