@@ -1,7 +1,9 @@
 """Flying the drone on the orbit sphere: hover placement, moves to a pose, and commanded tilt/pan rates.
 
 Each control tick reads the free joint's state, evaluates the reference, runs the controller and steps the
-physics ``substeps`` times in one ``mj_step`` call. The metrics of a flight are plain Python values:
+physics ``substeps`` times. The loop runs in compiled code (``flight.c`` through :mod:`.native`), one call per
+move or rate command, where it builds; the Python loop below is its reference, flown where it does not (and
+with ``native=False``): both give the same flights. The metrics of a flight are plain Python values:
 
     settled        moves: the drone came within settle_pos_tol of the target and below settle_vel_tol (the
                    move returns at that tick); rates: it ended that close to the reference (position, velocity)
@@ -20,19 +22,28 @@ from __future__ import annotations
 
 import math
 
+import ctypes
+
 import mujoco
 
+from . import native as _native
 from .controller import GeometricController
-from .orbit import check_pose, pose_to_position, position_to_pose
+from .orbit import check_pose, pose_to_point, pose_to_position, position_to_pose
 from .params import SimParams
 from .scene import Scene
 from .trajectory import RateReference, SphereMove
 
 
 class Flight:
-    """Flies the scene's drone (the model's only free body) with the cascaded controller."""
+    """Flies the scene's drone (the model's only free body) with the cascaded controller.
 
-    def __init__(self, scene: Scene, data: mujoco.MjData, params: SimParams):
+    ``native``: None (the default) flies the compiled loop where it builds and the Python one otherwise, saying
+    so once per process; True requires the compiled loop (a :class:`~.native.FlightBuildError` if it did not
+    build); False flies the Python reference. The attribute ``native`` says which one flies and may be set
+    between flights (both keep the same state).
+    """
+
+    def __init__(self, scene: Scene, data: mujoco.MjData, params: SimParams, native: bool | None = None):
         m = scene.model
         if m.nq != 7 or m.nv != 6 or m.nu != 4 or tuple(scene.rotor_actuators) != (0, 1, 2, 3):
             raise ValueError("Flight expects the drone's free joint to be the model's only joint and its four "
@@ -45,6 +56,44 @@ class Flight:
         self.rates = RateReference(self.center, params.head_yaw, params.radius, params.rate_acc,
                                    params.rate_jerk, params.control_dt)
         self.hover = self.controller.mixer(self.controller.mass * self.controller.gravity, 0.0, 0.0, 0.0)
+        self._native = self._call = None
+        if native is None:
+            self.native = _native.available()
+            if not self.native:
+                _native.note_fallback()
+        else:
+            self.native = native
+
+    @property
+    def native(self) -> bool:
+        """Whether flights run in the compiled loop (True) or in the Python reference (False)."""
+        return self._native
+
+    @native.setter
+    def native(self, value: bool) -> None:
+        if value and self._call is None:
+            self._setup_native()  # a FlightBuildError, saying why, when it did not build
+        self._native = bool(value)
+
+    def _setup_native(self) -> None:
+        m, d, p, c = self.model, self.data, self.params, self.controller
+        lib = _native.library()
+        if not lib.mjf_check(m._address, d._address, m.nq, m.nv, m.nu, d.qpos.ctypes.data):
+            raise _native.FlightBuildError("the compiled flight sees another model or data than Python's")
+        cfg = _native._Config()
+        (cfg.kp, cfg.kv, cfg.m, cfg.g, cfg.jx, cfg.jy, cfg.jz, cfg.kr0, cfg.kr1, cfg.kr2, cfg.kw0, cfg.kw1,
+         cfg.kw2, cfg.half_rate, cfg.rate) = c._k
+        cfg.mix[:] = c.mixer._flat
+        cfg.top, cfg.yaw_gain = c.mixer.thrust_max, c.mixer._yaw_gain
+        cfg.center[:] = self.center
+        cfg.radius, cfg.dt, cfg.substeps = p.radius, p.control_dt, p.substeps
+        cfg.tol2, cfg.vtol2 = p.settle_pos_tol ** 2, p.settle_vel_tol ** 2
+        self._cfg, self._state = cfg, _native._Flight()
+        self._call = (lib.mjf_fly, ctypes.c_void_p(m._address), ctypes.c_void_p(d._address), ctypes.byref(cfg),
+                      ctypes.byref(self._state))
+        for axis, ref in ((self._state.tilt, self.rates.tilt_axis), (self._state.pan, self.rates.pan_axis)):
+            axis.lo, axis.hi, axis.acc, axis.jerk_step, axis.dt, axis.gain = (
+                ref.lo, ref.hi, ref.acc, ref.jerk_step, ref.dt, ref.gain)
 
     # -- state -----------------------------------------------------------------------------------------------
     def place(self, tilt: float, pan: float) -> None:
@@ -70,7 +119,7 @@ class Flight:
         mujoco.mj_camlight(self.model, self.data)
 
     def pose(self) -> tuple[float, float]:
-        return position_to_pose(self.data.qpos[0:3], center=self.center, head_yaw=self.params.head_yaw)
+        return position_to_pose(self.data.qpos[0:3].tolist(), center=self.center, head_yaw=self.params.head_yaw)
 
     def radius(self) -> float:
         x, y, z = self.data.qpos[0:3].tolist()
@@ -87,8 +136,16 @@ class Flight:
                           p.move_max_acc, p.move_max_fall_acc, p.move_max_snap, p.move_max_speed,
                           p.move_min_time)
         dt = p.control_dt
-        goal = tuple(pose_to_position(tilt, pan, p.radius, center=self.center, head_yaw=p.head_yaw).tolist())
-        metrics = self._fly(lambda k: move(k * dt), math.ceil(p.move_time_cap / dt - 1e-9), goal)
+        goal = pose_to_point(tilt, pan, p.radius, center=self.center, head_yaw=p.head_yaw)
+        n_max = math.ceil(p.move_time_cap / dt - 1e-9)
+        if self.native:
+            f = self._state
+            f.mode, f.e0, f.a0, f.r0, f.de, f.da, f.dr, f.duration = (0.0, move.e0, move.a0, move.r0, move.de,
+                                                                       move.da, move.dr, move.duration)
+            f.goal[:] = goal
+            metrics = self._fly_native(n_max)
+        else:
+            metrics = self._fly(lambda k: move(k * dt), n_max, goal)
         metrics["move_time"] = move.duration
         self.rates.hold(tilt, pan)
         return metrics
@@ -105,14 +162,46 @@ class Flight:
         top = self.params.rate_limit
         tc, pc = (max(-top, min(top, v)) for v in values[:2])
         rates = self.rates
-
-        def reference(k):
-            return rates.step(tc, pc) if k else rates.current()
-
         n = max(1, round(values[2] / self.params.control_dt))
-        metrics = self._fly(reference, n, None)
+        if self.native:
+            f = self._state
+            f.mode, f.tilt_cmd, f.pan_cmd, f.yaw, f.rate_radius = 1.0, tc, pc, rates.yaw, rates.radius
+            for axis, ref in ((f.tilt, rates.tilt_axis), (f.pan, rates.pan_axis)):
+                axis.angle, axis.rate, axis.accel = ref.angle, ref.rate, ref.accel
+            metrics = self._fly_native(n)
+            for axis, ref in ((f.tilt, rates.tilt_axis), (f.pan, rates.pan_axis)):
+                ref.angle, ref.rate, ref.accel = axis.angle, axis.rate, axis.accel
+        else:
+            def reference(k):
+                return rates.step(tc, pc) if k else rates.current()
+
+            metrics = self._fly(reference, n, None)
         metrics["move_time"] = values[2]
         return metrics
+
+    def _fly_native(self, n_max: int) -> dict:
+        """``_fly`` in one call of the compiled loop, on the reference that ``self._state`` describes; the
+        controller's state goes in and comes back."""
+        c, f = self.controller, self._state
+        f.rate_ff[:] = c._rate_ff
+        fly, *args = self._call
+        fly(*args, n_max)
+        c._rate_ff = tuple(f.rate_ff)
+        c._next_ref = c._next_att = None
+        return self._metrics(int(f.ticks), bool(f.settled), f.max_dev, f.max_err2, f.impulse, f.max_thrust,
+                             bool(f.collided), int(f.warnings), bool(f.finite))
+
+    def _metrics(self, k, settled, max_dev, max_err2, impulse, max_thrust, collided, warnings, finite) -> dict:
+        if not finite:
+            raise RuntimeError("the drone's simulation diverged (non-finite state)")
+        t_end = k * self.params.control_dt
+        tilt, pan = self.pose()
+        return {
+            "settled": settled, "settle_time": t_end, "sim_time": t_end, "move_time": 0.0,
+            "max_sphere_dev": max_dev, "max_track_err": math.sqrt(max_err2),
+            "mean_thrust": impulse / t_end if t_end > 0 else 0.0, "max_thrust": max_thrust,
+            "impulse": impulse, "collided": collided, "warnings": warnings, "tilt": tilt, "pan": pan,
+        }
 
     def _fly(self, reference, n_max: int, goal) -> dict:
         """Control loop over ticks 0..n_max. With a goal position it stops at the first tick where the drone
@@ -162,14 +251,5 @@ class Flight:
             r = r_next
         mujoco.mj_kinematics(m, d)  # positions of bodies/geoms/cameras for the state we stopped at
         mujoco.mj_camlight(m, d)
-        if not all(math.isfinite(v) for v in qpos.tolist()):
-            raise RuntimeError("the drone's simulation diverged (non-finite state)")
-        t_end = k * dt
-        tilt, pan = self.pose()
-        return {
-            "settled": settled, "settle_time": t_end, "sim_time": t_end, "move_time": 0.0,
-            "max_sphere_dev": max_dev, "max_track_err": math.sqrt(max_err2),
-            "mean_thrust": impulse / t_end if t_end > 0 else 0.0, "max_thrust": max_thrust,
-            "impulse": impulse, "collided": collided, "warnings": int(d.warning.number.sum()) - warnings0,
-            "tilt": tilt, "pan": pan,
-        }
+        return self._metrics(k, settled, max_dev, max_err2, impulse, max_thrust, collided,
+                             int(d.warning.number.sum()) - warnings0, all(math.isfinite(v) for v in qpos.tolist()))

@@ -15,7 +15,7 @@ import numpy as np
 from ..data.grid import PAN_RANGE, PANS, TILT_RANGE, TILTS, nearest_grid_index
 
 __all__ = ["TILTS", "PANS", "TILT_LIMITS", "PAN_LIMITS", "HEAD_POS", "direction", "pose_to_position",
-           "position_to_pose", "nearest_grid_index", "check_pose"]
+           "pose_to_point", "position_to_pose", "nearest_grid_index", "check_pose"]
 
 TILT_LIMITS: tuple[float, float] = TILT_RANGE  # the flight bounds: the grid's range
 PAN_LIMITS: tuple[float, float] = PAN_RANGE
@@ -30,10 +30,15 @@ def direction(tilt: float, pan: float) -> tuple[float, float, float]:
 
 def pose_to_position(tilt: float, pan: float, radius: float, *, center=HEAD_POS, head_yaw: float = 0.0) -> np.ndarray:
     """World position of the point at ``radius`` from the head centre seen at (tilt, pan) (degrees)."""
+    return np.array(pose_to_point(tilt, pan, radius, center=center, head_yaw=head_yaw))
+
+
+def pose_to_point(tilt: float, pan: float, radius: float, *, center=HEAD_POS,
+                  head_yaw: float = 0.0) -> tuple[float, float, float]:
+    """:func:`pose_to_position` as a tuple of floats (no array: the flight's per-move arithmetic)."""
     x, y, z = direction(tilt, pan)
     c, s = math.cos(math.radians(head_yaw)), math.sin(math.radians(head_yaw))
-    return np.array([center[0] + radius * (c * x - s * y), center[1] + radius * (s * x + c * y),
-                     center[2] + radius * z])
+    return (center[0] + radius * (c * x - s * y), center[1] + radius * (s * x + c * y), center[2] + radius * z)
 
 
 def position_to_pose(p, *, center=HEAD_POS, head_yaw: float = 0.0) -> tuple[float, float]:
