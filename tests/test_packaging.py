@@ -23,7 +23,8 @@ def test_wheel_holds_every_package_and_the_files_read_at_run_time(tmp_path):
     (wheel,) = (tmp_path / "dist").glob("mjfrontal-*.whl")
     names = set(zipfile.ZipFile(wheel).namelist())
 
-    assert {"mjfrontal/assets/scene.xml", "mjfrontal/accel/block.cpp", "mjfrontal/accel/update.cpp"} <= names
+    assert {"mjfrontal/assets/scene.xml", "mjfrontal/accel/block.cpp", "mjfrontal/accel/update.cpp",
+            "mjfrontal/sim/flight.c"} <= names
     packages = {str(p.parent.relative_to(REPO)) for p in (REPO / "mjfrontal").rglob("__init__.py")}
     missing = sorted(p for p in packages if f"{p}/__init__.py" not in names)
     assert not missing, f"pyproject.toml's [tool.setuptools] packages lacks {missing}"
