@@ -5,16 +5,27 @@ loop (crop="detector": the wide frame rendered, dlib's detector, the crop of its
 flown scene.
 
     python benchmarks/env_speed.py --hpid ../shared/hpid [--steps 3000] [--detector-steps 200] [--repeats 3]
+        [--moves 300] [--python-flight]
 
 Each rate is the best of ``--repeats`` runs of the same seeded actions (the least disturbed on a shared CPU).
 The live envs first show every series of their pool once, so that the rates are the steady state: a series'
 head is compiled when first shown, which the "first frame of a new series" row times.
+
+The physics-limit row of each action space is what MuJoCo itself allows: the physics steps that each of the
+billboard env's steps took, run bare from the same state with one ``mujoco.mj_step(m, d, nstep)`` call, plus a
+billboard frame; every flown env is shown against it. The flight rows time single grid moves (``Flight.move_to``,
+``--moves`` of a random walk, each the best of ``--repeats`` runs from the same state) against the same physics
+steps run bare: the compiled flight (``mjfrontal/sim/flight.c``) and its Python reference. ``--python-flight``
+adds the flown envs with the Python flight (the speed before the compiled one). The GL renderer and vendor of
+the context the frames were drawn in are printed first ($MUJOCO_GL; on a GPU, MUJOCO_GL=egl and
+$MUJOCO_EGL_DEVICE_ID pick the card).
 """
 import argparse
 import dataclasses
 import os
 import time
 
+import mujoco
 import numpy as np
 import torch
 
@@ -22,7 +33,10 @@ from mjfrontal.data import load_faces
 from mjfrontal.data.synthetic.mjcf import _CENTRES
 from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
 from mjfrontal.evaluation.reference_replay import ReplayEnv
-from mjfrontal.sim import MujocoBackend
+from mjfrontal.sim import MujocoBackend, SimParams
+from mjfrontal.sim.orbit import PANS, TILTS
+
+STATE = mujoco.mjtState.mjSTATE_INTEGRATION
 
 
 def rate(step, actions) -> float:
@@ -32,8 +46,10 @@ def rate(step, actions) -> float:
     return len(actions) / (time.perf_counter() - t)
 
 
-def env_rate(make, actions, repeats: int) -> float:
+def env_rate(make, actions, repeats: int, native: bool = True) -> float:
     env = make()
+    if not native:
+        env.unwrapped.backend.flight.native = False  # the Python reference flight
     for s in env.series_pool if env.faces.heads is not None else ():
         env.reset(options={"series": s})  # compile every head of the pool before the clock runs
 
@@ -49,6 +65,88 @@ def env_rate(make, actions, repeats: int) -> float:
         return best
     finally:
         env.close()
+
+
+def gl_device(backend) -> str:
+    """GL_RENDERER and GL_VENDOR of the context the billboard frames are drawn in."""
+    try:
+        backend.renderer._billboard.obs._gl_context.make_current()
+        from OpenGL import GL
+        names = (GL.glGetString(GL.GL_RENDERER), GL.glGetString(GL.GL_VENDOR), GL.glGetString(GL.GL_VERSION))
+        what = "; ".join(n.decode() for n in names)
+    except Exception as e:  # noqa: BLE001 - a benchmark prints what it can
+        what = f"unknown ({e})"
+    device = os.environ.get("MUJOCO_EGL_DEVICE_ID")
+    return (f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}" + (f", MUJOCO_EGL_DEVICE_ID={device}" if device else "")
+            + f": {what}")
+
+
+def physics_limit(make, actions, repeats: int) -> float:
+    """Steps/s of the env's steps' physics steps run bare from the same states, plus a billboard frame each."""
+    env = make()
+    backend = env.unwrapped.backend
+    m, d = backend.scene.model, backend.data
+    env.reset(seed=0)
+    steps = []
+    for a in actions:
+        state = np.empty(mujoco.mj_stateSize(m, STATE))
+        mujoco.mj_getState(m, d, state, STATE)
+        _, _, _, truncated, info = env.step(a)
+        steps.append((state, round(info["flight"]["sim_time"] / m.opt.timestep)))
+        if truncated:
+            env.reset()
+    best = float("inf")
+    for _ in range(repeats):
+        spent = 0.0
+        for state, n in steps:
+            mujoco.mj_setState(m, d, state, STATE)
+            t = time.perf_counter()
+            mujoco.mj_step(m, d, n)
+            backend.observation()
+            spent += time.perf_counter() - t
+        best = min(best, spent)
+    env.close()
+    return len(steps) / best
+
+
+def flight_times(faces, moves: int, repeats: int) -> dict:
+    """Seconds of ``moves`` grid moves of a random walk, each the best of ``repeats`` runs from its start state:
+    compiled, Python, and their physics steps run bare; and the physics steps flown."""
+    backend = MujocoBackend(faces.grid)
+    flight, m, d = backend.flight, backend.scene.model, backend.data
+    rng = np.random.default_rng(0)
+    ti, pi = 3, 6
+    backend.reset(0, TILTS[ti], PANS[pi])
+    total = {"compiled": 0.0, "python": 0.0, "bare": 0.0, "physics steps": 0}
+    start, end = np.empty(mujoco.mj_stateSize(m, STATE)), np.empty(mujoco.mj_stateSize(m, STATE))
+    for _ in range(moves):
+        dt, dp = ((1, 0), (-1, 0), (0, 1), (0, -1))[rng.integers(4)]
+        ti, pi = min(6, max(0, ti + dt)), min(12, max(0, pi + dp))
+        mujoco.mj_getState(m, d, start, STATE)
+        rate_ff = flight.controller._rate_ff
+        best = {}
+        for name in ("python", "compiled"):  # compiled last: the walk goes on from its end state
+            flight.native = name == "compiled"
+            for _ in range(repeats):
+                mujoco.mj_setState(m, d, start, STATE)
+                flight.controller._rate_ff = rate_ff
+                t = time.perf_counter()
+                metrics = backend.move_to(TILTS[ti], PANS[pi])
+                best[name] = min(best.get(name, float("inf")), time.perf_counter() - t)
+        mujoco.mj_getState(m, d, end, STATE)
+        rate_ff, n = flight.controller._rate_ff, round(metrics["sim_time"] / m.opt.timestep)
+        for _ in range(repeats):
+            mujoco.mj_setState(m, d, start, STATE)
+            t = time.perf_counter()
+            mujoco.mj_step(m, d, n)
+            best["bare"] = min(best.get("bare", float("inf")), time.perf_counter() - t)
+        mujoco.mj_setState(m, d, end, STATE)
+        flight.controller._rate_ff = rate_ff
+        for name, seconds in best.items():
+            total[name] += seconds
+        total["physics steps"] += n
+    backend.close()
+    return total
 
 
 def build_times(faces, repeats: int, series: int = 5) -> tuple[float, float]:
@@ -73,8 +171,10 @@ def main():
     parser.add_argument("--hpid", default=None, help="the HPID folder (default $MJFRONTAL_HPID)")
     parser.add_argument("--steps", type=int, default=3000, help="steps per env (the lookup ones run 10x more)")
     parser.add_argument("--detector-steps", type=int, default=200, help="steps per env with the detector in the "
-                                                                         "loop (about 100x slower)")
+                                                                         "loop (about 100x slower); 0: no such rows")
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the best is printed")
+    parser.add_argument("--moves", type=int, default=300, help="grid moves of the flight rows")
+    parser.add_argument("--python-flight", action="store_true", help="also the flown envs with the Python flight")
     args = parser.parse_args()
     torch.set_num_threads(1)
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as "per core" says
@@ -86,43 +186,54 @@ def main():
     continuous = list(rng.uniform(-1, 1, (args.steps, 2)).astype(np.float32))
     n, k, nd = args.steps, args.repeats, args.detector_steps
 
+    with MujocoBackend(billboard.grid) as backend:
+        print(f"rendered with {gl_device(backend)}")
+    print(f"billboard: {billboard.source}; live heads: {live.source}")
     replay = ReplayEnv(billboard, 0, 20, seed=0)
     replay.reset()
-    rows = {
-        "minimal replay (authors' simulator)": max(rate(replay.step, discrete) for _ in range(k)),
-        "discrete, lookup backend": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="lookup"), discrete, k),
-        "discrete, billboard (mujoco)": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="mujoco"),
-                                                 discrete[:n], k),
-        "discrete, live heads (mujoco)": env_rate(lambda: FrontalShotEnv(faces=live, backend="mujoco"),
-                                                  discrete[:n], k),
-        "continuous, billboard (mujoco)": env_rate(
-            lambda: FrontalShotContinuousEnv(faces=billboard, backend="mujoco"), continuous, k),
-        "continuous, live heads (mujoco)": env_rate(
-            lambda: FrontalShotContinuousEnv(faces=live, backend="mujoco"), continuous, k),
-        "discrete, billboard, detector": env_rate(
-            lambda: FrontalShotEnv(faces=billboard, backend="mujoco", crop="detector"), discrete[:nd], k),
-        "discrete, live heads, detector": env_rate(
-            lambda: FrontalShotEnv(faces=live, backend="mujoco", crop="detector"), discrete[:nd], k),
-        "continuous, billboard, detector": env_rate(
-            lambda: FrontalShotContinuousEnv(faces=billboard, backend="mujoco", crop="detector"), continuous[:nd], k),
-        "continuous, live heads, detector": env_rate(
-            lambda: FrontalShotContinuousEnv(faces=live, backend="mujoco", crop="detector"), continuous[:nd], k),
-    }
+    envs = {"discrete": (FrontalShotEnv, discrete[:n]), "continuous": (FrontalShotContinuousEnv, continuous)}
+    rows = {"minimal replay (authors' simulator)": max(rate(replay.step, discrete) for _ in range(k)),
+            "discrete, lookup backend": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="lookup"),
+                                                 discrete, k)}
+    for space, (cls, actions) in envs.items():
+        rows[f"{space}, physics limit"] = physics_limit(lambda: cls(faces=billboard, backend="mujoco"), actions, k)
+        for what, f in (("billboard", billboard), ("live heads", live)):
+            rows[f"{space}, {what} (mujoco)"] = env_rate(lambda: cls(faces=f, backend="mujoco"), actions, k)
+            if args.python_flight:
+                rows[f"{space}, {what} (mujoco), Python flight"] = env_rate(
+                    lambda: cls(faces=f, backend="mujoco"), actions, k, native=False)
+    for space, (cls, actions) in envs.items() if nd else ():
+        for what, f in (("billboard", billboard), ("live heads", live)):
+            rows[f"{space}, {what}, detector"] = env_rate(lambda: cls(faces=f, backend="mujoco", crop="detector"),
+                                                          actions[:nd], k)
     base = rows["minimal replay (authors' simulator)"]
-    print(f"billboard: {billboard.source}; live heads: {live.source}")
-    print(f"{'env':40s} {'steps/s/core':>13s} {'vs replay':>10s} {'vs billboard':>13s} {'vs annotated':>13s}")
+    print(f"{'env':46s} {'steps/s/core':>13s} {'vs replay':>10s} {'vs billboard':>13s} {'vs physics':>11s} "
+          f"{'vs compiled':>12s} {'vs annotated':>13s}")
     for name, r in rows.items():
         board = rows.get(name.replace("live heads", "billboard")) if "live heads" in name else None
         annotated = rows.get(name.replace(", detector", " (mujoco)")) if name.endswith("detector") else None
-        vs = f"{r / board:12.2f}x" if board else ""
-        vs_annotated = f"{r / annotated:12.3f}x" if annotated else ""
-        print(f"{name:40s} {r:13,.1f} {r / base:9.2f}x {vs:>13s} {vs_annotated:>13s}")
+        limit = rows.get(name.split(",")[0] + ", physics limit") if "(mujoco)" in name else None
+        compiled = rows.get(name.replace(", Python flight", "")) if name.endswith("Python flight") else None
+        cells = [f"{r / board:12.2f}x" if board else "", f"{r / limit:10.2f}x" if limit else "",
+                 f"{r / compiled:11.2f}x" if compiled else "", f"{r / annotated:12.3f}x" if annotated else ""]
+        print(f"{name:46s} {r:13,.1f} {r / base:9.2f}x {cells[0]:>13s} {cells[1]:>11s} {cells[2]:>12s} "
+              f"{cells[3]:>13s}")
+    flights = flight_times(billboard, args.moves, k)
+    steps = flights["physics steps"]
+    print(f"\nflight: {args.moves} grid moves, {steps} physics steps of {1e3 * SimParams().timestep:g} ms, "
+          f"each move the best of {k}")
+    for name in ("bare", "compiled", "python"):
+        label = {"bare": "physics steps run bare (mj_step)", "compiled": "move_to, compiled flight",
+                 "python": "move_to, Python flight"}[name]
+        seconds = flights[name]
+        print(f"{label:46s} {1e6 * seconds / args.moves:9.1f} us/move {1e6 * seconds / steps:7.2f} us/step "
+              f"{seconds / flights['bare']:7.2f}x bare")
     board_build, _ = build_times(billboard, k)
     live_build, live_switch = build_times(live, k)
     for name, seconds in (("scene build to first frame, billboard", board_build),
                           ("scene build to first frame, live heads", live_build),
                           ("first frame of a new series, live heads", live_switch)):
-        print(f"{name:40s} {seconds:12.3f} s")
+        print(f"{name:46s} {seconds:12.3f} s")
 
 
 if __name__ == "__main__":
