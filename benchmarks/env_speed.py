@@ -7,7 +7,8 @@ flown scene.
     python benchmarks/env_speed.py --hpid ../shared/hpid [--steps 3000] [--detector-steps 200] [--repeats 3]
         [--moves 300] [--python-flight]
 
-Each rate is the best of ``--repeats`` runs of the same seeded actions (the least disturbed on a shared CPU).
+Each rate is the best of ``--repeats`` runs of the same seeded actions (the least disturbed on a shared CPU);
+the flown rows of an action space take turns, one run each per repeat, so that a load weighs on them alike.
 The live envs first show every series of their pool once, so that the rates are the steady state: a series'
 head is compiled when first shown, which the "first frame of a new series" row times.
 
@@ -46,25 +47,78 @@ def rate(step, actions) -> float:
     return len(actions) / (time.perf_counter() - t)
 
 
-def env_rate(make, actions, repeats: int, native: bool = True) -> float:
-    env = make()
-    if not native:
-        env.unwrapped.backend.flight.native = False  # the Python reference flight
-    for s in env.series_pool if env.faces.heads is not None else ():
-        env.reset(options={"series": s})  # compile every head of the pool before the clock runs
+class EnvRun:
+    """One env and its actions; each call is one timed run from the same seed (steps/s)."""
 
-    def step(a):
-        if env.step(a)[3]:
-            env.reset()
+    def __init__(self, make, actions, native: bool = True):
+        self.env, self.actions = make(), actions
+        if not native:
+            self.env.unwrapped.backend.flight.native = False  # the Python reference flight
+        for s in self.env.series_pool if self.env.faces.heads is not None else ():
+            self.env.reset(options={"series": s})  # compile every head of the pool before the clock runs
 
+    def _step(self, a):
+        if self.env.step(a)[3]:
+            self.env.reset()
+
+    def __call__(self) -> float:
+        self.env.reset(seed=0)
+        return rate(self._step, self.actions)
+
+    def close(self):
+        self.env.close()
+
+
+class PhysicsLimit:
+    """The physics steps of each of an env's steps run bare from the state the env started it in, with one
+    ``mj_step(m, d, nstep)`` call, plus a billboard frame; each call is one timed run (steps/s)."""
+
+    def __init__(self, make, actions):
+        self.env = make()
+        backend = self.env.unwrapped.backend
+        m, d = backend.scene.model, backend.data
+        self.env.reset(seed=0)
+        self.steps = []
+        for a in actions:
+            state = np.empty(mujoco.mj_stateSize(m, STATE))
+            mujoco.mj_getState(m, d, state, STATE)
+            _, _, _, truncated, info = self.env.step(a)
+            self.steps.append((state, round(info["flight"]["sim_time"] / m.opt.timestep)))
+            if truncated:
+                self.env.reset()
+
+    def __call__(self) -> float:
+        backend = self.env.unwrapped.backend
+        m, d = backend.scene.model, backend.data
+        spent = 0.0
+        for state, n in self.steps:
+            mujoco.mj_setState(m, d, state, STATE)
+            t = time.perf_counter()
+            mujoco.mj_step(m, d, n)
+            backend.observation()
+            spent += time.perf_counter() - t
+        return len(self.steps) / spent
+
+    def close(self):
+        self.env.close()
+
+
+def best_rates(runs: dict, repeats: int) -> dict:
+    """The best of ``repeats`` calls of each run, the runs taking turns (each repeat runs every one of them once),
+    so that the machine's load weighs on each row alike."""
+    best = dict.fromkeys(runs, 0.0)
     try:
-        best = 0.0
         for _ in range(repeats):
-            env.reset(seed=0)
-            best = max(best, rate(step, actions))
-        return best
+            for name, run in runs.items():
+                best[name] = max(best[name], run())
     finally:
-        env.close()
+        for run in runs.values():
+            run.close()
+    return best
+
+
+def env_rate(make, actions, repeats: int) -> float:
+    return best_rates({"env": EnvRun(make, actions)}, repeats)["env"]
 
 
 def gl_device(backend) -> str:
@@ -79,34 +133,6 @@ def gl_device(backend) -> str:
     device = os.environ.get("MUJOCO_EGL_DEVICE_ID")
     return (f"MUJOCO_GL={os.environ.get('MUJOCO_GL')}" + (f", MUJOCO_EGL_DEVICE_ID={device}" if device else "")
             + f": {what}")
-
-
-def physics_limit(make, actions, repeats: int) -> float:
-    """Steps/s of the env's steps' physics steps run bare from the same states, plus a billboard frame each."""
-    env = make()
-    backend = env.unwrapped.backend
-    m, d = backend.scene.model, backend.data
-    env.reset(seed=0)
-    steps = []
-    for a in actions:
-        state = np.empty(mujoco.mj_stateSize(m, STATE))
-        mujoco.mj_getState(m, d, state, STATE)
-        _, _, _, truncated, info = env.step(a)
-        steps.append((state, round(info["flight"]["sim_time"] / m.opt.timestep)))
-        if truncated:
-            env.reset()
-    best = float("inf")
-    for _ in range(repeats):
-        spent = 0.0
-        for state, n in steps:
-            mujoco.mj_setState(m, d, state, STATE)
-            t = time.perf_counter()
-            mujoco.mj_step(m, d, n)
-            backend.observation()
-            spent += time.perf_counter() - t
-        best = min(best, spent)
-    env.close()
-    return len(steps) / best
 
 
 def flight_times(faces, moves: int, repeats: int) -> dict:
@@ -195,13 +221,14 @@ def main():
     rows = {"minimal replay (authors' simulator)": max(rate(replay.step, discrete) for _ in range(k)),
             "discrete, lookup backend": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="lookup"),
                                                  discrete, k)}
-    for space, (cls, actions) in envs.items():
-        rows[f"{space}, physics limit"] = physics_limit(lambda: cls(faces=billboard, backend="mujoco"), actions, k)
+    for space, (cls, actions) in envs.items():  # each space's flown rows take turns (best_rates)
+        runs = {f"{space}, physics limit": PhysicsLimit(lambda: cls(faces=billboard, backend="mujoco"), actions)}
         for what, f in (("billboard", billboard), ("live heads", live)):
-            rows[f"{space}, {what} (mujoco)"] = env_rate(lambda: cls(faces=f, backend="mujoco"), actions, k)
+            runs[f"{space}, {what} (mujoco)"] = EnvRun(lambda: cls(faces=f, backend="mujoco"), actions)
             if args.python_flight:
-                rows[f"{space}, {what} (mujoco), Python flight"] = env_rate(
-                    lambda: cls(faces=f, backend="mujoco"), actions, k, native=False)
+                runs[f"{space}, {what} (mujoco), Python flight"] = EnvRun(lambda: cls(faces=f, backend="mujoco"),
+                                                                          actions, native=False)
+        rows.update(best_rates(runs, k))
     for space, (cls, actions) in envs.items() if nd else ():
         for what, f in (("billboard", billboard), ("live heads", live)):
             rows[f"{space}, {what}, detector"] = env_rate(lambda: cls(faces=f, backend="mujoco", crop="detector"),
