@@ -55,6 +55,7 @@ int mjf_flight_abi(void) { return MJF_FLIGHT_ABI; }
 int mjf_flight_sizes(void) { return (int)(sizeof(Config) * 1000 + sizeof(Flight)); }
 int mjf_header_version(void) { return mjVERSION_HEADER; }
 int mjf_library_version(void) { return mj_version(); }
+void* mjf_mj_step_address(void) { return (void*)mj_step; }
 
 /* The model and data behind the pointers are the ones Python sees: sizes and the qpos buffer agree. */
 int mjf_check(const mjModel* m, const mjData* d, int nq, int nv, int nu, const double* qpos) {

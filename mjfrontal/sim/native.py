@@ -117,6 +117,10 @@ def _load() -> ctypes.CDLL:
     if lib.mjf_library_version() != lib.mjf_header_version():
         raise FlightBuildError(f"compiled flight: libmujoco {lib.mjf_library_version()} against headers "
                                f"{lib.mjf_header_version()}")
+    lib.mjf_mj_step_address.restype = ctypes.c_void_p
+    bindings = ctypes.cast(ctypes.CDLL(str(mujoco_paths()[1])).mj_step, ctypes.c_void_p).value
+    if lib.mjf_mj_step_address() != bindings:
+        raise FlightBuildError("compiled flight: it loaded another copy of libmujoco than the bindings'")
     lib.mjf_fly.argtypes = [ctypes.c_void_p, ctypes.c_void_p, ctypes.POINTER(_Config), ctypes.POINTER(_Flight),
                             ctypes.c_int]
     lib.mjf_fly.restype = None
