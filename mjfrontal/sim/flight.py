@@ -58,7 +58,11 @@ class Flight:
         self.hover = self.controller.mixer(self.controller.mass * self.controller.gravity, 0.0, 0.0, 0.0)
         self._native = self._call = None
         if native is None:
-            self.native = _native.available()
+            try:
+                self.native = _native.available()
+            except _native.FlightBuildError as e:  # built, but it cannot fly this model with these bindings
+                _native.note_fallback(str(e))
+                self.native = False
             if not self.native:
                 _native.note_fallback()
         else:
@@ -78,6 +82,8 @@ class Flight:
     def _setup_native(self) -> None:
         m, d, p, c = self.model, self.data, self.params, self.controller
         lib = _native.library()
+        if not (hasattr(m, "_address") and hasattr(d, "_address")):
+            raise _native.FlightBuildError(f"mujoco {mujoco.__version__}'s bindings give no raw pointers (_address)")
         if not lib.mjf_check(m._address, d._address, m.nq, m.nv, m.nu, d.qpos.ctypes.data):
             raise _native.FlightBuildError("the compiled flight sees another model or data than Python's")
         cfg = _native._Config()

@@ -8,6 +8,11 @@ pointers of the very ``MjModel``/``MjData`` the Python bindings hold (``_address
 of ``libmujoco`` (the wheel's soname, already loaded by ``import mujoco``). :class:`~.flight.Flight` falls back
 to the Python controller, the reference that the compiled loop is held to, when it does not build, saying so
 once per process.
+
+The call releases the GIL (ctypes). A MuJoCo *error* inside it (``mju_error``, which the bindings turn into a
+Python exception around their own calls) reaches MuJoCo's default handler instead, which prints it and exits
+the process; ``mj_step`` raises none for this model in normal operation: its troubles (instability, a full
+arena) are warnings, counted in the flight's metrics as the Python loop counts them.
 """
 from __future__ import annotations
 
@@ -160,11 +165,14 @@ def available() -> bool:
     return True
 
 
-def note_fallback() -> None:
-    """Say once per process, in one line, that flights run on the Python controller and why."""
+def note_fallback(reason: str | None = None) -> None:
+    """Say once per process, in one line, that flights run on the Python controller and why (``reason``, else
+    why the library did not build)."""
     global _warned
     if not _warned:
         _warned = True
-        reason = str(_outcome[1]).strip().splitlines()[0] if _outcome and _outcome[1] else "not built"
+        if reason is None:
+            reason = str(_outcome[1]) if _outcome and _outcome[1] else "not built"
+        reason = (reason.strip().splitlines() or ["unknown"])[0]
         warnings.warn(f"mjfrontal: the compiled flight did not build ({reason}); flying with the Python "
                       "controller (the same flights, slower)", RuntimeWarning, stacklevel=4)
