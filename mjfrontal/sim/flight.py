@@ -20,9 +20,8 @@ with ``native=False``): both give the same flights. The metrics of a flight are 
 """
 from __future__ import annotations
 
-import math
-
 import ctypes
+import math
 
 import mujoco
 
