@@ -81,7 +81,7 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
     written = path.read_bytes()
     assert pose_trunk(faces, path, PoseConfig(epochs=1), progress=False).read_bytes() == written  # reused
     # a trunk fit with another seed, or on another set, is refused, naming what differs
-    with pytest.raises(ValueError, match="trunk.safetensors was fit with another config.*'seed': 5"):
+    with pytest.raises(ValueError, match="trunk.safetensors was fit with another config.*\"seed\": 5"):
         pose_trunk(faces, path, PoseConfig(epochs=1, seed=5), progress=False)
     other = sim2real_faces(Sim2RealRecipe(seeds=(1,), capture=Capture(), sessions=1), cache_dir=cache_dir,
                            workers=1, progress=False)

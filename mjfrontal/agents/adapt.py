@@ -37,7 +37,7 @@ def adapt_batch_norm(net: TableINet, images: np.ndarray,
         m.momentum = 1.0  # the running statistics become this one batch's
     adapted.train()
     with torch.no_grad():
-        adapted(preprocess(torch.from_numpy(np.ascontiguousarray(images))))
+        adapted(preprocess(torch.from_numpy(np.array(images))))  # a copy: the crops may be read-only
     for m, momentum in zip(norms, momenta):
         m.momentum = momentum
     return adapted.eval()
