@@ -82,3 +82,23 @@ def test_the_default_capture_is_untextured_and_keeps_its_cache_keys():
 def test_bad_texture_strength_names_the_field(value):
     with pytest.raises(ValueError, match=r"Capture\.texture must be a number in \[0, 1\]"):
         Capture(texture=value)
+
+
+def test_head_pitch_shoots_label_zero_from_below():
+    from mjfrontal.data.sim2real import RULE_24_1_GEOMETRY
+    from mjfrontal.data.synthetic import subject
+    from mjfrontal.data.synthetic.studio import Studio
+
+    assert Capture(head_pitch=14).angles(0, 30) == (14.0, 30.0)
+    assert Capture(tilt_gain=0.6, head_pitch=14).angles(-30, 0) == (-4.0, 0.0)
+    assert Capture(tilt_curve=(9, 18, 36), head_pitch=5).angles(-15, 0) == (-4.0, 0.0)
+    assert Capture(head_pitch=0.0).key() == Capture().key() and Capture(head_pitch=14).key() != Capture().key()
+    assert RULE_24_1_GEOMETRY.key() != SIM2REAL_GEOMETRY.key()
+    for bad in (31, -40, True, "14"):
+        with pytest.raises(ValueError, match="head_pitch"):
+            Capture(head_pitch=bad)
+    head = subject(3)
+    with Studio(head, capture=Capture(head_pitch=14)) as pitched, Studio(head) as plain:
+        frame, box = pitched.render(0, 0)  # the same camera as the plain studio's at label 14
+        again, same_box = plain.render(14, 0)
+    assert box == same_box and np.array_equal(frame, again)

@@ -20,12 +20,13 @@ from .randomize import randomized_faces
 from .synthetic.capture import Capture
 from .synthetic.dataset import PERSONS, load_synthetic
 
-# Calibrated on the real persons 1-10 only (docs/sim2real-recipe.md says how): heads turn less in tilt than
-# the marker they look at, a real frontal face is seen from below as our head is at tilt head_pitch (both read
-# off facial landmarks), and the HPID's face box is smaller, sits further towards the back of the head at
-# profile, and higher on the head, than the box round our face points. Each series is shot in its own
-# randomised studio (lamps, wall) on procedural skin and hair textures.
-SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=14.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
+# Calibrated on the real persons 1-10 only (docs/sim2real.md says how): heads turn less in tilt than the
+# marker they look at, and the HPID's face box sits further towards the back of the head at profile, and
+# higher on the head, than the box round our face points. Each series is shot in its own randomised studio
+# (lamps, wall) on procedural skin and hair textures. The landmark geometry of rule 24-1 (head_pitch=14,
+# box_raise=0.06, box_scale=0.95) was not adopted by its rule: docs/sim2real-recipe.md.
+SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
+RULE_24_1_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=14.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
 SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, randomize=True, texture=1.0)
 
 
