@@ -40,8 +40,10 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
     # reward="reference" for every agent, as mjfrontal evaluate scores them (the rows the README quotes)
     train, test = evaluate(agent, faces=faces, backend=backend, progress=False, reward="reference",
                            continuous=getattr(agent, "continuous", False))
-    # the flown scene's continuous poses: a renderer built for another CPU may round a pixel otherwise
-    tol = 0.0 if backend == "lookup" else 0.05
+    # the flown scene's continuous poses: a renderer built for another CPU may round a pixel otherwise; the
+    # live 3D heads more so (llvmpipe on an AVX-512 EPYC flies ppo-synthetic to 16.51 / 0.80 / 2.23 and
+    # 15.12 / 3.67 / 2.43, the rows below were measured on another CPU)
+    tol = 0.0 if backend == "lookup" else 0.05 if data == "hpid" else 0.1
     for result, row in ((train, train_row), (test, test_row)):
         got = (result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan)
         assert got == pytest.approx(row, abs=tol + 0.005), (result.split, got)

@@ -293,6 +293,8 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     out_dir.mkdir(parents=True, exist_ok=True)
     for stale in (out_dir / "checkpoints").glob(".tmp-*"):
         shutil.rmtree(stale, ignore_errors=True)  # left by a killed run
+    for stale in (out_dir / "weights").glob(".*tmp*"):  # a killed writer's file (atomic_write's, safetensors')
+        stale.unlink(missing_ok=True)
     (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
 
     started = time.perf_counter()
