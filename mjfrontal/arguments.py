@@ -7,7 +7,9 @@ import argparse
 import contextlib
 import math
 import signal
+import sys
 import threading
+from collections.abc import Callable
 
 from .envs.base import check_target
 from .fields import SEED_MAX
@@ -72,3 +74,19 @@ def stopped(exc: KeyboardInterrupt) -> tuple[str, int]:
     """The signal that stopped a command ('SIGINT' for Ctrl-C) and the exit code a shell gives it (128 + N)."""
     name = str(exc.args[0]) if exc.args else "SIGINT"
     return name, 128 + int(getattr(signal, name, signal.SIGINT))
+
+
+def run_command(work: Callable[[], int], prog: str, errors: tuple[type[BaseException], ...],
+                after_stop: Callable[[], str]) -> int:
+    """Run a command's ``work``: an expected error (``errors``) is one line naming ``prog`` and exit code 2;
+    Ctrl-C or SIGTERM one line saying what ``after_stop`` says (how to go on) and the shell's code for it."""
+    with sigterm_as_interrupt():
+        try:
+            return work()
+        except errors as exc:
+            print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+        except KeyboardInterrupt as exc:
+            name, code = stopped(exc)
+            print(f"{prog}: stopped by {name}; {after_stop()}", file=sys.stderr)
+            return code

@@ -8,7 +8,7 @@ from pathlib import Path
 
 from . import __version__
 from .arguments import SEED_MAX, TargetAction, count, non_negative, seed  # noqa: F401  (re-exported)
-from .arguments import sigterm_as_interrupt, stopped
+from .arguments import run_command
 from .data.sources import DATASETS
 from .envs.backends import BACKENDS
 from .envs.crop import CROPS, FALLBACKS
@@ -375,16 +375,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     args = build_parser().parse_args(argv)
-    with sigterm_as_interrupt():  # Ctrl-C and SIGTERM: one line, no traceback
-        try:
-            return args.func(args)
-        except (ValueError, KeyError, FileNotFoundError, FileExistsError, RuntimeError, MissingExtraError) as exc:
-            print(f"mjfrontal {args.command}: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt as exc:
-            name, code = stopped(exc)
-            print(f"mjfrontal {args.command}: stopped by {name}; {_after_stop(args, argv)}", file=sys.stderr)
-            return code
+    errors = (ValueError, KeyError, FileNotFoundError, FileExistsError, RuntimeError, MissingExtraError)
+    return run_command(lambda: args.func(args), f"mjfrontal {args.command}", errors,
+                       lambda: _after_stop(args, argv))
 
 
 def _after_stop(args: argparse.Namespace, argv: list[str]) -> str:

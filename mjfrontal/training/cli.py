@@ -9,7 +9,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..agents.fast_dqn import FREEZE
-from ..arguments import TargetAction, count, seed, sigterm_as_interrupt, stopped
+from ..arguments import TargetAction, count, run_command, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
 from ..files import check_output_dir
@@ -191,13 +191,5 @@ def main(argv: list[str] | None = None, prog: str | None = None) -> int:
     parser = build_parser(prog)
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
-    with sigterm_as_interrupt():
-        try:
-            return run(args)
-        except (ValueError, FileNotFoundError, FileExistsError) as exc:
-            print(f"{parser.prog}: error: {exc}", file=sys.stderr)
-            return 2
-        except KeyboardInterrupt as exc:
-            name, code = stopped(exc)
-            print(f"{parser.prog}: stopped by {name}; {how_to_go_on(args, parser.prog, argv)}", file=sys.stderr)
-            return code
+    return run_command(lambda: run(args), parser.prog, (ValueError, FileNotFoundError, FileExistsError),
+                       lambda: how_to_go_on(args, parser.prog, argv))
