@@ -15,7 +15,7 @@ from .envs.base import check_target
 from .fields import SEED_MAX
 
 
-def _parsed(text: str, convert, ok, expected: str):
+def parsed(text: str, convert, ok, expected: str):
     """``convert(text)`` if it converts and passes ``ok``, else argparse's error saying what was expected."""
     try:
         value = convert(text)
@@ -28,17 +28,17 @@ def _parsed(text: str, convert, ok, expected: str):
 
 def count(text: str) -> int:
     """An integer >= 1 (episodes, steps, threads...)."""
-    return _parsed(text, int, lambda v: v >= 1, "an integer >= 1")
+    return parsed(text, int, lambda v: v >= 1, "an integer >= 1")
 
 
 def seed(text: str) -> int:
     """A seed: an integer in [0, 2**32 - 1]."""
-    return _parsed(text, int, lambda v: 0 <= v <= SEED_MAX, f"an integer seed in [0, {SEED_MAX}]")
+    return parsed(text, int, lambda v: 0 <= v <= SEED_MAX, f"an integer seed in [0, {SEED_MAX}]")
 
 
 def non_negative(text: str) -> float:
     """A finite number >= 0 (a head speed)."""
-    return _parsed(text, float, lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0")
+    return parsed(text, float, lambda v: math.isfinite(v) and v >= 0, "a finite number >= 0")
 
 
 class TargetAction(argparse.Action):

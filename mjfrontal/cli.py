@@ -151,30 +151,14 @@ def _track(args: argparse.Namespace) -> int:
     return 0
 
 
-def _freezes(part: str) -> bool:
-    """Whether ``part`` is a --freeze value that keeps layers fixed (an unknown one is named by DQNConfig)."""
-    from .agents.fast_dqn import FREEZE
-
-    return part in FREEZE and part != "none"
-
-
 def _sweep(args: argparse.Namespace) -> int:
+    from .training.cli import given_fields
     from .training.sweep import run_sweep
 
     check_output_dir(args.out, "--out")
-    if args.freeze is not None and args.init_from is None and _freezes(args.freeze):
-        raise ValueError(f"argument --freeze: {args.freeze} needs --init-from (the network whose layers it keeps "
-                         "fixed); without one, random layers would be frozen")
-
-    overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
-                                   "eval_episodes": args.eval_episodes, "backend": args.train_backend,
-                                   "augment_shift": args.augment_shift, "freeze": args.freeze}.items()
-                 if v is not None}
-    if args.init_from is not None:  # absolute: a Ray trial runs in a folder of its own
-        overrides["init_from"] = str(Path(args.init_from).resolve())
     seeds = args.seed_list or list(range(1, args.seeds + 1))
-    result = run_sweep(args.preset, seeds, args.out, hpid=args.hpid, dataset=args.dataset,
-                       cache_dir=args.cache_dir, overrides=overrides, address=args.address,
+    result = run_sweep(args.recipe, seeds, args.out, hpid=args.hpid, dataset=args.dataset,
+                       cache_dir=args.cache_dir, overrides=given_fields(args), address=args.address,
                        max_concurrent=args.max_concurrent)
     print(result["summary"])
     print(f"\nwrote {Path(args.out) / 'sweep.csv'} and {Path(args.out) / 'summary.md'}", file=sys.stderr)
@@ -264,7 +248,7 @@ def _add_evaluate(sub) -> None:
 def _add_train(sub) -> None:
     from .training import cli as train
 
-    tr = sub.add_parser("train", help="train the paper's DQN (presets paper | default | smoke)",
+    tr = sub.add_parser("train", help="train a recipe (default sim2real, the main job; paper, default, smoke, ...)",
                         description=train.DESCRIPTION)
     train.add_arguments(tr)
     tr.set_defaults(func=train.run)
@@ -323,29 +307,27 @@ def _add_track(sub) -> None:
 
 
 def _add_sweep(sub) -> None:
-    sw = sub.add_parser("sweep", help="seeds x presets of DQN training through Ray Tune (the sweep extra)",
-                        description="Train every (preset, seed) as a Ray Tune trial, on a local Ray or on the "
-                                    "cluster at --address, and collect their Table III rows into OUT/sweep.csv "
-                                    "and a mean +- std summary (OUT/summary.md). Finished trials are read back, "
-                                    "unfinished ones resume.")
-    sw.add_argument("--preset", nargs="+", default=["default"], help="presets to run (default: default)")
+    from .training.cli import add_config_arguments
+    from .training.recipes import RECIPES
+
+    sw = sub.add_parser("sweep", help="seeds x recipes of DQN training through Ray Tune (the sweep extra)",
+                        description="Train every (recipe, seed) as a Ray Tune trial (each the same run as "
+                                    "`mjfrontal train --recipe R --seed N`), on a local Ray or on the cluster at "
+                                    "--address, and collect their Table III rows into OUT/sweep.csv and a mean +- "
+                                    "std summary (OUT/summary.md). Finished trials are read back, unfinished ones "
+                                    "resume.")
+    sw.add_argument("--recipe", "--preset", dest="recipe", nargs="+", default=["default"],
+                    choices=sorted(r.name for r in RECIPES.values() if r.algorithm == "dqn"),
+                    help="recipes to run (default: default)")
     sw.add_argument("--seeds", type=count, default=10, help="seeds 1..N (default 10)")
     sw.add_argument("--seed-list", type=seed, nargs="+", metavar="SEED", help="these seeds instead of 1..N")
-    sw.add_argument("--total-steps", type=count, metavar="N", help="stop each trial after N steps")
-    sw.add_argument("--eval-every", type=count, metavar="N")
-    sw.add_argument("--eval-episodes", type=count, metavar="N")
-    sw.add_argument("--train-backend", choices=BACKENDS, help="the trials' env backend")
-    sw.add_argument("--augment-shift", type=count, metavar="PIXELS", help="DrQ's random shift in every trial")
-    sw.add_argument("--init-from", metavar="PATH.safetensors",
-                    help="every trial's Q-network starts from this trunk (a pose regressor or a Q-network)")
-    sw.add_argument("--freeze", metavar="none|convolutions|trunk",  # checked by DQNConfig, before any trial
-                    help="keep that part of the --init-from network fixed")
     sw.add_argument("--address", help="a Ray cluster address (ray://HOST:10001, or auto); default: local Ray")
     sw.add_argument("--max-concurrent", type=count, metavar="N", help="trials at once (default: as CPUs allow)")
     sw.add_argument("--out", default="runs/sweep", metavar="DIR")
-    sw.add_argument("--dataset", choices=DATASETS, default=None)
+    sw.add_argument("--dataset", choices=DATASETS, default=None, help="another data set for the recipes")
     sw.add_argument("--hpid", metavar="PATH", help="the HPID folder; default $MJFRONTAL_HPID")
     sw.add_argument("--cache-dir", metavar="PATH")
+    add_config_arguments(sw)
     sw.set_defaults(func=_sweep)
 
 

@@ -655,19 +655,20 @@ def run_script(script: str, *args: str) -> subprocess.CompletedProcess:
     ("train_continuous.py", ["--eval-episodes", "-2"], "argument --eval-episodes: expected an integer >= 1"),
     ("train_continuous.py", ["--seed", "-1"], "argument --seed: expected an integer seed in [0, 4294967295], got '-1'"),
     ("train_continuous.py", ["--head-speed", "nan"], "argument --head-speed: expected a finite number >= 0, got 'nan'"),
-    ("train_pose_regressor.py", ["--episodes", "0"], "argument --episodes: expected an integer >= 1, got '0'"),
+    ("train_pose_regressor.py", ["--epochs", "0"], "argument --epochs: expected an integer >= 1, got '0'"),
     ("train_pose_regressor.py", ["--epochs", "x"], "argument --epochs: expected an integer >= 1, got 'x'"),
     ("train_pose_regressor.py", ["--batch-size", "2.5"], "argument --batch-size: expected an integer >= 1"),
     ("train_pose_regressor.py", ["--seed", "4294967296"], "argument --seed: expected an integer seed in"),
-    ("train_pose_regressor.py", ["--brightness", "inf"], "argument --brightness: expected a finite number >= 0"),
+    ("train_pose_regressor.py", ["--brightness", "inf"], "argument --brightness: expected a finite number in [0, 1]"),
+    ("train_pose_regressor.py", ["--n-envs", "2"], "--n-envs: not a setting of recipe 'pose' (a pose run)"),
     ("train_pose_regressor.py", ["--flip", "False"], "unrecognized arguments: False"),  # --flip / --no-flip
 ])
 def test_training_scripts_refuse_bad_numbers(script, args, message):
     assert_refused(run_script(script, *args), message, one_line=False)
 
 
-def test_pose_script_names_a_bad_field_in_one_line(tmp_path):
+def test_pose_script_refuses_a_bad_field_before_writing(tmp_path):
     result = run_script("train_pose_regressor.py", "--lr", "nan", "--out", str(tmp_path / "p.safetensors"))
-    assert_refused(result, "train_pose_regressor.py: error: invalid pose regressor config: lr=nan (expected a "
-                           "finite number > 0)")
+    assert_refused(result, "train_pose_regressor.py: error: argument --lr: expected a finite number > 0, got 'nan'",
+                   one_line=False)
     assert not list(tmp_path.iterdir())

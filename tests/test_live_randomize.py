@@ -90,8 +90,8 @@ def _train(*args):
 def test_training_script_refuses_before_writing(tmp_path, synthetic_faces, cache_dir):
     out = tmp_path / "run"
     bad = _train("--randomize", "1.5", "--out", str(out))
-    assert bad.returncode == 2 and "train_continuous.py: error: invalid PPO config: randomize=1.5 (expected a " \
-                                   "finite number in [0, 1])" in bad.stderr
+    assert bad.returncode == 2 and "train_continuous.py: error: argument --randomize: expected a finite number in " \
+                                   "[0, 1], got '1.5'" in bad.stderr
     lookup = _train("--randomize", "1", "--backend", "lookup", "--dataset", "synthetic", "--cache-dir",
                     str(cache_dir), "--out", str(out))
     assert lookup.returncode == 2 and "needs backend='mujoco'" in lookup.stderr and "backend='lookup'" in lookup.stderr

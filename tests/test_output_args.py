@@ -54,7 +54,7 @@ def test_train_refuses_freeze_without_init_from_and_an_out_that_is_a_file(places
     out = places / "run"
     assert_refused(run_cli("train", "--dataset", "synthetic", "--preset", "smoke", "--freeze", "convolutions",
                            "--out", str(out)),
-                   "argument --freeze: convolutions needs --init-from (the network whose layers it keeps fixed)")
+                   "freeze='convolutions' needs init_from (the network whose layers it keeps fixed)")
     assert not out.exists()
     assert_refused(run_cli("train", "--dataset", "synthetic", "--preset", "smoke", "--out", str(places / "file.txt")),
                    f"argument --out: {places / 'file.txt'} is a file; expected a folder")
@@ -67,7 +67,7 @@ def test_the_sweep_checks_its_arguments_before_importing_ray(places):
     # Ray hidden: a check done after its import would name the missing extra instead
     assert_refused(run_cli("sweep", "--preset", "smoke", "--seeds", "1", "--freeze", "trunk",
                            "--out", str(places / "sweep"), hide=("ray",)),
-                   "argument --freeze: trunk needs --init-from")
+                   "freeze='trunk' needs init_from")
     assert_refused(run_cli("sweep", "--preset", "smoke", "--seeds", "1", "--out", str(places / "file.txt"),
                            hide=("ray",)),
                    f"argument --out: {places / 'file.txt'} is a file; expected a folder")

@@ -1,4 +1,4 @@
-"""Seeds x presets through Ray Tune on a local Ray: the collected table equals the trials run on their own."""
+"""Seeds x recipes through Ray Tune on a local Ray: the collected table equals the trials run on their own."""
 import csv
 import json
 
@@ -39,7 +39,7 @@ def test_sweep_table_holds_every_trial(sweep):
 def test_a_trial_is_the_same_run_as_train_dqn(sweep, synthetic_faces, tmp_path):
     out, result = sweep
     direct = train_dqn(get_preset("smoke", seed=3, **OVERRIDES), synthetic_faces, tmp_path / "direct", progress=False)
-    trial = [{k: v for k, v in r.items() if k not in ("preset", "seed")} for r in result["rows"] if r["seed"] == 3]
+    trial = [{k: v for k, v in r.items() if k not in ("recipe", "seed")} for r in result["rows"] if r["seed"] == 3]
     assert trial == direct["table3"]
     # safetensors orders its metadata as it likes: compare what the files hold
     a, b = out / "smoke-seed3" / "best.safetensors", tmp_path / "direct" / "best.safetensors"
@@ -58,9 +58,9 @@ def test_finished_trials_are_read_back_not_retrained(sweep, cache_dir):
 
 
 def test_bad_sweeps_fail_before_ray_starts(tmp_path):
-    with pytest.raises(ValueError, match="unknown preset 'fast'"):
+    with pytest.raises(ValueError, match="unknown recipe 'fast'"):
         run_sweep(["fast"], [1], tmp_path)
-    with pytest.raises(ValueError, match="at least one preset and one seed"):
+    with pytest.raises(ValueError, match="at least one recipe and one seed"):
         run_sweep(["smoke"], [], tmp_path)
     with pytest.raises(ValueError, match="invalid DQN config: total_steps=0"):
         run_sweep(["smoke"], [1], tmp_path, overrides={"total_steps": 0})
@@ -90,6 +90,8 @@ def test_sweep_cli_trains_every_trial_from_the_trunk(synthetic_faces, cache_dir,
 def test_sweep_cli_refuses_a_bad_freeze_by_name(tmp_path, capsys):
     from mjfrontal import cli
 
-    assert cli.main(["sweep", "--preset", "smoke", "--seed-list", "1", "--out", str(tmp_path / "s"),
-                     "--freeze", "everything"]) == 2
-    assert "freeze='everything'" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as stop:  # argparse's choices
+        cli.main(["sweep", "--recipe", "smoke", "--seed-list", "1", "--out", str(tmp_path / "s"),
+                  "--freeze", "everything"])
+    assert stop.value.code == 2
+    assert "argument --freeze: invalid choice: 'everything'" in capsys.readouterr().err

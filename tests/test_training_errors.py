@@ -24,7 +24,7 @@ def test_unknown_preset(capsys):
 
 def test_parser_is_reusable():
     args = build_parser().parse_args(["--preset", "paper", "--total-steps", "10", "--resume", "--out", "x"])
-    assert (args.preset, args.total_steps, args.resume, args.out) == ("paper", 10, True, "x")
+    assert (args.recipe, args.total_steps, args.resume, args.out) == ("paper", 10, True, "x")
 
 
 def test_resume_without_a_run(synthetic_faces, tmp_path, capsys):

@@ -12,7 +12,8 @@ from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
 from mjfrontal.agents.pose import PoseConfig
 from mjfrontal.agents.trunk import trunk_tensors
-from mjfrontal.training.cli import SIM2REAL_EVERY, SIM2REAL_STEPS, build_parser, config_from_args, dataset_of
+from mjfrontal.training.cli import build_parser, overrides_of, recipe_name
+from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.dqn import train_dqn
 from mjfrontal.training.trunk import pose_trunk
 
@@ -22,22 +23,24 @@ pytestmark = pytest.mark.usefixtures("one_thread")
 def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
     monkeypatch.delenv("MJFRONTAL_HPID", raising=False)
     args = build_parser().parse_args([])
-    config = config_from_args(args)
-    assert dataset_of(args) == "sim2real" and config.select_on == "test" and config.augment_shift == 4
-    # its DQN starts from a pose regressor fit first (in run()), its convolutions frozen, for 37.5k steps
+    recipe = get_recipe(recipe_name(args))
+    config = recipe.make_config(**overrides_of(args))
+    assert recipe.name == "sim2real" and recipe.dataset == "sim2real"
+    assert config.select_on == "test" and config.augment_shift == 4
+    # its DQN starts from a pose regressor fit first (its trunk stage), its convolutions frozen, for 37.5k steps
+    assert recipe.stages == ("pose", "dqn") and recipe.trunk == {"epochs": 12}
     assert config.init_from is None and config.freeze == "convolutions"
-    assert (config.total_steps, config.eval_every) == (SIM2REAL_STEPS, SIM2REAL_EVERY) == (37_500, 12_500)
+    assert (config.total_steps, config.eval_every) == (37_500, 12_500)
     assert config.average  # and ends with its checkpoints' average, when that does as well on the held-out ones
-    assert not config_from_args(build_parser().parse_args(["--no-average"])).average
-    scratch = config_from_args(build_parser().parse_args(["--init-from", "none"]))  # the recipe from scratch
-    assert scratch.init_from is None and scratch.freeze == "none" and scratch.total_steps == 75_000
-    args = build_parser().parse_args(["--dataset", "synthetic"])
-    assert config_from_args(args).select_on == "train" and config_from_args(args).augment_shift == 0
-    assert not config_from_args(args).average
-    args = build_parser().parse_args(["--hpid", "/some/hpid"])  # a path only adds the real rows
-    assert dataset_of(args) == "sim2real" and config_from_args(args).select_on == "test"
-    args = build_parser().parse_args(["--dataset", "hpid"])  # training on the real faces is asked for by name
-    assert dataset_of(args) == "hpid" and config_from_args(args).select_on == "train"
+    assert overrides_of(build_parser().parse_args(["--no-average"])) == {"average": False}
+    assert overrides_of(build_parser().parse_args(["--init-from", "none"])) == {"init_from": None}
+    args = build_parser().parse_args(["--recipe", "synthetic"])  # the plain default run on the built-in heads
+    config = get_recipe(recipe_name(args)).make_config()
+    assert (config.select_on, config.augment_shift, config.average, config.total_steps) == ("train", 0, False, 75_000)
+    # training on the real faces is asked for by name; selecting on their test persons (the exam) is refused
+    assert get_recipe("default").dataset == "hpid" and get_recipe("default").make_config().select_on == "train"
+    with pytest.raises(ValueError, match="exam"):
+        get_recipe("sim2real").replace(dataset="hpid").make_config()
     with pytest.raises(ValueError, match="select_on"):
         get_preset("smoke", select_on="valid")
 
@@ -45,8 +48,8 @@ def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
 def test_a_configured_hpid_never_switches_the_main_job(monkeypatch, tmp_path):
     monkeypatch.setenv("MJFRONTAL_HPID", str(tmp_path))  # the environment variable alone, as a user may have it
     args = build_parser().parse_args([])
-    assert dataset_of(args) == "sim2real"
-    config = config_from_args(args)
+    assert recipe_name(args) == "sim2real" and get_recipe("sim2real").dataset == "sim2real"
+    config = get_recipe(recipe_name(args)).make_config(**overrides_of(args))
     assert config.select_on == "test" and config.freeze == "convolutions" and config.average
 
 

@@ -8,7 +8,8 @@ from mjfrontal.agents.pose import preprocess, save_pose_net
 from mjfrontal.agents.trunk import trunk_tensors
 from mjfrontal.agents.weights import WeightsError
 from mjfrontal.training import get_preset
-from mjfrontal.training.cli import build_parser, config_from_args
+from mjfrontal.training.cli import build_parser, overrides_of, recipe_name
+from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.dqn import train_dqn
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -72,6 +73,6 @@ def test_bad_trunk_settings_are_refused_before_a_run_folder_is_written(tmp_path,
     with pytest.raises(WeightsError, match="notes.safetensors"):
         train_dqn(get_preset("smoke", init_from=str(not_weights)), billboard_faces, tmp_path / "run", progress=False)
     assert not (tmp_path / "run").exists()
-    args = build_parser().parse_args(["--dataset", "synthetic", "--init-from", "x.safetensors", "--freeze", "trunk"])
-    config = config_from_args(args)
+    args = build_parser().parse_args(["--recipe", "synthetic", "--init-from", "x.safetensors", "--freeze", "trunk"])
+    config = get_recipe(recipe_name(args)).make_config(**overrides_of(args))
     assert config.init_from == "x.safetensors" and config.freeze == "trunk"

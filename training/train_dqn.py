@@ -1,7 +1,6 @@
-"""Train the paper's DQN agent: ``python training/train_dqn.py --preset paper|default|smoke --hpid PATH``.
-
-A thin wrapper over :mod:`mjfrontal.training.cli` (the ``mjfrontal train`` command uses the same parser).
-"""
+"""The main job: ``MUJOCO_GL=egl python training/train_dqn.py`` trains the recipe ``sim2real`` (a pose trunk,
+then the paper's DQN, on the built-in sim-to-real set alone). ``--recipe paper|default|...`` picks another;
+``mjfrontal train`` is the same command (:mod:`mjfrontal.training.cli`)."""
 import sys
 
 from mjfrontal.training.cli import build_parser, main

@@ -1,6 +1,8 @@
-"""DQN training: the config and presets, the training loop, checkpoints and trained weights."""
+"""Training: the recipes and :func:`train`, the one way to run one; the DQN config and presets, the training loop,
+checkpoints and trained weights."""
 from .checkpoint import CheckpointError, latest_checkpoint, list_checkpoints
 from .config import PRESETS, DQNConfig, get_preset
+from .recipes import RECIPES, Recipe, get_recipe, train
 from .weights import WeightsError, load_qnet, rgb01_preprocess, save_qnet
 
 
@@ -11,5 +13,5 @@ def train_dqn(*args, **kwargs) -> dict:
     return _train(*args, **kwargs)
 
 
-__all__ = ["CheckpointError", "DQNConfig", "PRESETS", "WeightsError", "get_preset", "latest_checkpoint",
-           "list_checkpoints", "load_qnet", "rgb01_preprocess", "save_qnet", "train_dqn"]
+__all__ = ["CheckpointError", "DQNConfig", "PRESETS", "RECIPES", "Recipe", "WeightsError", "get_preset", "get_recipe",
+           "latest_checkpoint", "list_checkpoints", "load_qnet", "rgb01_preprocess", "save_qnet", "train", "train_dqn"]

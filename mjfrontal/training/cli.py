@@ -1,177 +1,173 @@
-"""Command line of DQN training, shared by ``training/train_dqn.py`` and ``mjfrontal train``."""
+"""Command line of training, shared by ``mjfrontal train`` and the ``training/*.py`` scripts: it picks a recipe
+(:mod:`mjfrontal.training.recipes`), turns the flags given into config fields and calls
+:func:`~mjfrontal.training.recipes.train`. Every config field of the three algorithms has its flag, derived
+from the dataclasses, so nothing here decides a setting."""
 from __future__ import annotations
 
 import argparse
-import json
+import dataclasses
+import math
 import shlex
 import sys
-from dataclasses import replace
-from pathlib import Path
 
 from ..agents.fast_dqn import FREEZE
-from ..arguments import TargetAction, count, run_command, seed
+from ..arguments import TargetAction, parsed, run_command, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
-from ..files import check_output_dir
-from .config import PRESETS, DQNConfig, get_preset
+from ..envs.reward import VARIANTS
+from ..fields import Rule
+from .recipes import RECIPES, default_out, get_recipe, recorded_recipe, train
 
-DESCRIPTION = ("Train the paper's DQN agent on the discrete env (train split), evaluating every --eval-every "
-               "steps with the paper's protocol (Table III rows) and keeping the best checkpoint on the train "
-               "split (on the held-out procedural persons for the sim-to-real set, the default with no HPID).")
+DESCRIPTION = ("Train a recipe (mjfrontal.training.recipes): its data set, its config and its stages. The "
+               "default, sim2real, is the main job: a pose trunk, then the paper's DQN, on the sim-to-real set "
+               "alone, its held-out procedural persons picking the checkpoint. Each config field's flag sets it "
+               "over the recipe's value.")
+ALIASES = {"torch_threads": ["--threads"], "target": ["--shot"]}
+CHOICES = {"backend": BACKENDS, "reward": VARIANTS, "freeze": FREEZE, "select_on": ("train", "test"),
+           "head_motion": ("turn", "random_walk")}
+HELP = {
+    "preset": "the preset the recipe's config starts from (paper, default, smoke)",
+    "total_steps": "env steps to train for", "eval_every": "steps between checkpoints + evaluations",
+    "eval_episodes": "protocol episodes per split (paper: 500)",
+    "target": "train for a non-frontal shot: the target tilt and pan (degrees)",
+    "torch_threads": "torch threads (the config pins them: no result depends on the cores)",
+    "select_on": "the split whose mean reward picks best.safetensors (train; test only where the test split is "
+                 "held-out procedural persons)",
+    "augment_shift": "DrQ's random shift of the online Q estimate's observations by up to this many pixels",
+    "init_from": "start from a Table I network we trained (PATH.safetensors), or none: from scratch; given, it "
+                 "replaces the recipe's trunk stage",
+    "freeze": "keep part of the init_from network fixed: its convolutions or its whole trunk",
+    "average": "at the end, score the checkpoints' average and keep it when it does at least as well",
+    "randomize": "the live heads' per-episode look randomisation strength in [0, 1]",
+}
+SKIP = ("seed", "preset")  # seed: a flag of its own; preset: the recipe's (--preset names a recipe, as it did)
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> argparse.ArgumentParser:
-    parser.add_argument("--preset", choices=sorted(PRESETS), default=None,
-                        help="paper: the authors' run (800k steps); default: a faster first run (the default); "
-                             "smoke: a few hundred steps")
-    parser.add_argument("--total-steps", type=count, metavar="N",
-                        help="env steps to train for (overrides the preset)")
-    parser.add_argument("--eval-every", type=count, metavar="N", help="steps between checkpoints + evaluations")
-    parser.add_argument("--eval-episodes", type=count, metavar="N", help="protocol episodes per split (paper: 500)")
-    parser.add_argument("--backend", choices=BACKENDS, help="observation backend (default: lookup)")
-    parser.add_argument("--seed", type=seed, help="training seed")
-    parser.add_argument("--target", "--shot", type=float, nargs=2, action=TargetAction, metavar=("TILT", "PAN"),
-                        help="train for a non-frontal shot: the target tilt and pan (degrees; default 0 0)")
-    parser.add_argument("--threads", type=count, metavar="N",
-                        help="torch threads (default 1: see DQNConfig.torch_threads)")
-    parser.add_argument("--no-bf16", dest="bf16", action="store_false", default=None,
-                        help="float32 convolutions even where the CPU has bf16")
-    parser.add_argument("--fused", action=argparse.BooleanOptionalAction, default=None,
-                        help="fused C++ kernels for batch norm + pool + relu in training (default: on for the "
-                             "paper preset where a compiler builds them, off otherwise)")
-    parser.add_argument("--td-thread", action=argparse.BooleanOptionalAction, default=None,
-                        help="evaluate the double-Q target on a second thread beside the training forward "
-                             "(default: on for the paper preset)")
-    parser.add_argument("--native", action=argparse.BooleanOptionalAction, default=None,
-                        help="each fused update as one C++ call (a torch extension built on first use; the "
-                             "same update to the bit; default: with --fused, where it builds)")
-    parser.add_argument("--dataset", choices=DATASETS, default=None,
-                        help="hpid (--hpid or $MJFRONTAL_HPID), synthetic (the built-in procedural heads) or "
-                             "sim2real (the sim-to-real set: 45 procedural persons, the calibrated capture, "
-                             "randomised sessions; its held-out persons pick the checkpoint); default: hpid "
-                             "when a path is set, else sim2real")
+def config_classes() -> dict[str, type]:
+    from ..agents.pose import PoseConfig
+    from .config import DQNConfig
+    from .ppo import PPOConfig
+
+    return {"dqn": DQNConfig, "ppo": PPOConfig, "pose": PoseConfig}
+
+
+def number_rules() -> dict[str, Rule]:
+    """Each number field's range, as the configs check it, so that a flag refuses a bad value as it is parsed."""
+    from ..agents.pose import POSE_NUMBER_RULES
+    from .config import NUMBER_RULES
+    from .ppo import PPO_NUMBER_RULES
+
+    return {**POSE_NUMBER_RULES, **PPO_NUMBER_RULES, **NUMBER_RULES}
+
+
+def _number(kind: str, rule: Rule | None, optional: bool):
+    """An argparse type: an int or finite float within ``rule``, or with ``optional`` the word none."""
+    words, ok = rule or ("", lambda v: True)
+    expected = ("an integer" if kind == "int" else "a finite number") + (f" {words}" if words else "")
+    convert = int if kind == "int" else float
+
+    def parse(text: str):
+        if optional and text.lower() == "none":
+            return None
+        return parsed(text, convert, lambda v: math.isfinite(v) and ok(v),
+                      expected + (" or none" if optional and "None" not in words else ""))
+    return parse
+
+
+def _add_field(group, f: dataclasses.Field, flags: list[str]) -> None:
+    kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", str(f.type))
+    optional = "None" in kind
+    help_ = HELP.get(f.name, f"the config field {f.name}") + " (default: the recipe's)"
+    if kind.startswith("bool"):
+        group.add_argument(*flags, dest=f.name, action=argparse.BooleanOptionalAction, default=None, help=help_)
+    elif kind.startswith("tuple"):
+        group.add_argument(*flags, dest=f.name, type=float, nargs=2, action=TargetAction, metavar=("TILT", "PAN"),
+                           help=help_)
+    elif kind.split()[0] in ("int", "float"):
+        group.add_argument(*flags, dest=f.name, type=_number(kind.split()[0], number_rules().get(f.name), optional),
+                           default=None, metavar="N", help=help_)
+    else:
+        choices = CHOICES.get(f.name)
+        group.add_argument(*flags, dest=f.name, choices=(*choices, "none") if choices and optional else choices,
+                           default=None, metavar=None if choices else f.name.upper(), help=help_)
+
+
+def add_arguments(parser: argparse.ArgumentParser, default_recipe: str = "sim2real") -> argparse.ArgumentParser:
+    parser.add_argument("--recipe", "--preset", dest="recipe", choices=sorted(RECIPES), default=None,
+                        help=f"what to train (default {default_recipe}, or on --resume the run's own): "
+                             + "; ".join(f"{r.name}: {r.summary}" for r in RECIPES.values()))
+    parser.set_defaults(default_recipe=default_recipe)
+    parser.add_argument("--seed", type=seed, help="the run's seed (default: the preset's)")
+    parser.add_argument("--dataset", choices=DATASETS, help="another data set for the recipe")
     parser.add_argument("--hpid", metavar="PATH",
-                        help="the HPID folder; default $MJFRONTAL_HPID. With --dataset sim2real it is only "
-                             "scored, at every checkpoint, for information")
-    parser.add_argument("--augment-shift", type=count, metavar="PIXELS",
-                        help="DrQ's random shift of the online Q estimate's observations by up to PIXELS "
-                             "(targets kept clean, as SVEA; default: 4 on the sim-to-real set, else none)")
-    parser.add_argument("--select-on", choices=("train", "test"),
-                        help="the split whose mean reward picks best.safetensors (default: train, as the paper; "
-                             "test, the held-out procedural persons, for --dataset sim2real)")
-    parser.add_argument("--init-from", metavar="PATH.safetensors|none",
-                        help="start the convolutions and hidden dense layers from a Table I network we trained "
-                             "(e.g. a pose regressor), or none: from scratch. Default on the sim-to-real set: a "
-                             "pose regressor fit on the set first (OUT/trunk.safetensors), its convolutions "
-                             "frozen; elsewhere none")
-    parser.add_argument("--freeze", choices=FREEZE,
-                        help="keep part of the --init-from network fixed: its convolutions (the dense layers are "
-                             "trained) or its whole trunk (the Q head alone is trained); default none")
-    parser.add_argument("--average", action=argparse.BooleanOptionalAction, default=None,
-                        help="at the end, score the average of the checkpoints' weights and keep it as "
-                             "best.safetensors when it does at least as well on the selecting split (default: on "
-                             "for the sim-to-real recipe, off elsewhere)")
+                        help="the HPID folder; default $MJFRONTAL_HPID. An hpid recipe trains on it; sim2real only "
+                             "scores it, at every checkpoint, for information")
     parser.add_argument("--cache-dir", metavar="PATH", help="decoded-image cache (default ~/.cache/mjfrontal)")
-    parser.add_argument("--out", metavar="DIR", help="run folder (default runs/dqn-<preset>)")
+    parser.add_argument("--out", metavar="DIR", help="run folder (default runs/<recipe>; a pose recipe: a "
+                                                     ".safetensors path)")
     parser.add_argument("--resume", action="store_true",
-                        help="continue the run in --out from its last checkpoint (its config.json is reused)")
+                        help="continue the run in --out from its last checkpoint (its recipe.json names the recipe)")
     parser.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
+    add_config_arguments(parser)
     return parser
 
 
-def build_parser(prog: str | None = None) -> argparse.ArgumentParser:
-    return add_arguments(argparse.ArgumentParser(prog=prog, description=DESCRIPTION))
+def add_config_arguments(parser: argparse.ArgumentParser) -> None:
+    """A flag per config field of the three algorithms (DQNConfig, PPOConfig, PoseConfig), unset by default."""
+    seen: set[str] = set()
+    group = parser.add_argument_group("config fields (over the recipe's)")
+    for cls in config_classes().values():
+        for f in dataclasses.fields(cls):
+            if f.name not in seen and f.name not in SKIP:
+                seen.add(f.name)
+                _add_field(group, f, [f"--{f.name.replace('_', '-')}", *ALIASES.get(f.name, [])])
 
 
-SIM2REAL_SHIFT = 4  # DrQ's shift on the sim-to-real set: held-out procedural reward 16.84 against 15.84 without
-# On the pose trunk, the held-out procedural persons peaked at 25k steps (16.51; 15.41 at 50k, 14.12 at 75k):
-# the recipe stops at 37.5k, evaluating every 12.5k
-SIM2REAL_STEPS, SIM2REAL_EVERY = 37_500, 12_500
-TRUNK_FILE = "trunk.safetensors"  # the sim-to-real recipe's pose regressor, in the run folder
-
-OVERRIDES = {"total_steps": "total_steps", "eval_every": "eval_every", "eval_episodes": "eval_episodes",
-             "backend": "backend", "seed": "seed", "target": "target", "threads": "torch_threads", "bf16": "bf16",
-             "fused": "fused", "td_thread": "td_thread", "native": "native", "select_on": "select_on",
-             "augment_shift": "augment_shift", "init_from": "init_from", "freeze": "freeze", "average": "average"}
+def given_fields(args: argparse.Namespace) -> dict:
+    """The config fields the command line set (``--init-from none`` is None: from scratch)."""
+    names = {f.name for cls in config_classes().values() for f in dataclasses.fields(cls)} - set(SKIP)
+    given = {name: getattr(args, name) for name in names if getattr(args, name, None) is not None}
+    return {k: (None if v == "none" else v) for k, v in given.items()}
 
 
-def out_dir(args: argparse.Namespace) -> Path:
-    return Path(args.out or f"runs/dqn-{args.preset or 'default'}")
+def build_parser(prog: str | None = None, default_recipe: str = "sim2real") -> argparse.ArgumentParser:
+    return add_arguments(argparse.ArgumentParser(prog=prog, description=DESCRIPTION), default_recipe)
 
 
-def dataset_of(args: argparse.Namespace) -> str:
-    """The training set: --dataset, else the sim-to-real set. A configured HPID (--hpid or $MJFRONTAL_HPID)
-    never chooses it: training on the real faces takes --dataset hpid."""
-    return args.dataset or "sim2real"
+def recipe_name(args: argparse.Namespace) -> str:
+    """The recipe the command runs: --recipe; on --resume the run folder's own; else the command's default."""
+    if args.recipe is None and args.resume and args.out and (record := recorded_recipe(args.out)):
+        return record["recipe"].name
+    return args.recipe or args.default_recipe
 
 
-def fits_own_trunk(args: argparse.Namespace) -> bool:
-    """The sim-to-real recipe with no --init-from: a pose regressor fit on the set first, in run()."""
-    return dataset_of(args) == "sim2real" and args.init_from is None and not args.resume
-
-
-def config_from_args(args: argparse.Namespace) -> DQNConfig:
-    """The preset with the command line's overrides; on --resume the run's own config.json is the base."""
-    overrides = {field: getattr(args, arg) for arg, field in OVERRIDES.items() if getattr(args, arg) is not None}
-    if not args.resume:
-        if dataset_of(args) == "sim2real":
-            overrides.setdefault("select_on", "test")  # its test split: the held-out procedural persons
-            overrides.setdefault("augment_shift", SIM2REAL_SHIFT)
-            if fits_own_trunk(args):
-                overrides.setdefault("freeze", "convolutions")
-                overrides.setdefault("total_steps", SIM2REAL_STEPS)
-                overrides.setdefault("eval_every", SIM2REAL_EVERY)
-                overrides.setdefault("average", True)
-        if overrides.get("init_from") == "none":
-            overrides["init_from"] = None
-        return get_preset(args.preset or "default", **overrides)
-    path = out_dir(args) / "config.json"
-    if not path.is_file():
-        raise FileNotFoundError(f"cannot resume: no {path} (no run was started in {path.parent})")
-    saved = DQNConfig.from_dict(json.loads(path.read_text()))
-    if args.preset is not None and args.preset != saved.preset:
-        raise ValueError(f"cannot resume {path.parent} (preset {saved.preset!r}) with --preset {args.preset}")
-    return saved.replace(**overrides)
+def overrides_of(args: argparse.Namespace) -> dict:
+    """The config fields the flags set, each checked to be a field of the recipe's algorithm."""
+    recipe = get_recipe(recipe_name(args))
+    given = given_fields(args)
+    foreign = sorted(set(given) - {f.name for f in dataclasses.fields(config_classes()[recipe.algorithm])})
+    if foreign:
+        flags = ", ".join(f"--{name.replace('_', '-')}" for name in foreign)
+        raise ValueError(f"{flags}: not a setting of recipe {recipe.name!r} (a {recipe.algorithm} run)")
+    return given
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..data import load_faces
-    from .dqn import train_dqn
-
-    config = config_from_args(args)  # bad settings fail before the data loads
-    check_output_dir(out_dir(args), "--out")
-    if config.freeze != "none" and config.init_from is None and not fits_own_trunk(args):
-        raise ValueError(f"argument --freeze: {config.freeze} needs --init-from (the network whose layers it keeps "
-                         "fixed); without one, random layers would be frozen")
-    dataset, real = dataset_of(args), None
-    if dataset == "sim2real":
-        from ..data.hpid import load_hpid, resolve_path
-        from ..data.sim2real import sim2real_faces
-
-        faces = sim2real_faces(cache_dir=args.cache_dir, workers=2, progress=args.progress)
-        path = resolve_path(args.hpid)
-        if path is not None:  # scored for information, never selecting
-            real = load_hpid(path, cache_dir=args.cache_dir, progress=args.progress)
-    else:
-        faces = load_faces(hpid=args.hpid, dataset=dataset, cache_dir=args.cache_dir, progress=args.progress)
-    if fits_own_trunk(args):  # the recipe's first stage
-        from .dqn import check_new_run
-        from .config import torch_threads
-        from .trunk import TRUNK_CONFIG, pose_trunk
-
-        check_new_run(out_dir(args))
-        with torch_threads(config.resolved().torch_threads):  # as the DQN: no result depends on the cores
-            trunk = pose_trunk(faces, out_dir(args) / TRUNK_FILE, replace(TRUNK_CONFIG, seed=config.seed),
-                               progress=args.progress)
-        config = config.replace(init_from=str(trunk))
-    summary = train_dqn(config, faces, out_dir(args), resume=args.resume, progress=args.progress, real_faces=real)
-    best = summary["best"]
-    print(f"trained {summary['steps']:,} steps ({summary['episodes']:,} episodes) in {summary['seconds'] / 60:.1f} min "
+    recorded = args.resume and args.recipe is None and args.out and recorded_recipe(args.out)
+    summary = train(None if recorded else recipe_name(args), seed=args.seed,
+                    out=args.out, hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir,
+                    resume=args.resume, progress=args.progress, **overrides_of(args))
+    if "steps" not in summary:  # a pose regressor
+        print(f"wrote {summary['path']}", file=sys.stderr)
+        return 0
+    print(f"trained {summary['steps']:,} steps in {summary['seconds'] / 60:.1f} min "
           f"({summary['steps_per_s']:.0f} steps/s); run folder {summary['out_dir']}", file=sys.stderr)
+    best = summary.get("best")
     if best:
         which = "the checkpoints' average" if best["step"] is None else f"step {best['step']:,}"
-        print(f"best on the {best['select_on']} split: {which} (mean reward {best['reward']:.2f}) -> "
-              f"{best['path']}", file=sys.stderr)
+        reward = f" (mean reward {best['reward']:.2f})" if "reward" in best else ""
+        print(f"best on the {best.get('select_on', 'train')} split: {which}{reward} -> {best['path']}",
+              file=sys.stderr)
     return 0
 
 
@@ -180,15 +176,16 @@ def how_to_go_on(args: argparse.Namespace, command: str, argv: list[str]) -> str
     checkpoint yet, that the same command starts it again."""
     from .checkpoint import list_checkpoints
 
-    out = out_dir(args)
-    if not list_checkpoints(out):
+    recipe = get_recipe(recipe_name(args))
+    out = args.out or default_out(recipe)
+    if recipe.algorithm != "dqn" or not list_checkpoints(out):
         return f"{out} has no checkpoint yet: the same command starts the run again"
     again = [*argv, *([] if "--resume" in argv else ["--resume"])]
     return f"{out} resumes from its last checkpoint with: {command} {shlex.join(again)}"
 
 
-def main(argv: list[str] | None = None, prog: str | None = None) -> int:
-    parser = build_parser(prog)
+def main(argv: list[str] | None = None, prog: str | None = None, default_recipe: str = "sim2real") -> int:
+    parser = build_parser(prog, default_recipe)
     argv = sys.argv[1:] if argv is None else list(argv)
     args = parser.parse_args(argv)
     return run_command(lambda: run(args), parser.prog, (ValueError, FileNotFoundError, FileExistsError),

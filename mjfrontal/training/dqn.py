@@ -38,7 +38,7 @@ from ..envs.frontal_shot import FrontalShotEnv
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, check_freeze, torch_threads
 from .cycle import Evaluations
-from .logs import LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
+from .logs import write_records, LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
 from .weights import average_qnets, rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
@@ -271,11 +271,14 @@ def check_new_run(out_dir: Path) -> None:
 
 
 def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool = False,
-              progress: bool = True, real_faces=None) -> dict:
+              progress: bool = True, real_faces=None, new_run_checked: bool = False,
+              records: dict[str, dict] | None = None) -> dict:
     """Train (or with ``resume`` continue) a run in ``out_dir``; returns a summary of the run.
 
     ``real_faces``: the real HPID, evaluated beside ``faces`` at every checkpoint for information (the rows go
-    to ``real_hpid.csv``); it never picks the checkpoint."""
+    to ``real_hpid.csv``); it never picks the checkpoint. ``new_run_checked``: the caller (a recipe) ran
+    :func:`check_new_run` on ``out_dir`` already. ``records``: JSON files (name: content) written beside
+    config.json, once the run's inputs are checked (a recipe's ``recipe.json``)."""
     out_dir = Path(out_dir)
     config = config.resolved()
     check_freeze(config)
@@ -286,7 +289,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
         except FileNotFoundError as exc:
             raise FileNotFoundError(f"{exc}: the run stopped before its first checkpoint; the same command "
                                     "without --resume starts it again") from None
-    else:
+    elif not new_run_checked:
         check_new_run(out_dir)
     if config.init_from:
         trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
@@ -296,6 +299,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     for stale in (out_dir / "weights").glob(".*tmp*"):  # a killed writer's file (atomic_write's, safetensors')
         stale.unlink(missing_ok=True)
     (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
+    write_records(out_dir, records)
 
     started = time.perf_counter()
     with torch_threads(config.torch_threads), closing(make_env(config, faces)) as env:

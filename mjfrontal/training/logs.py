@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import csv
+import json
 import math
 from pathlib import Path
 
@@ -77,3 +78,10 @@ def table3_line(row: dict, label: str | None = None) -> str:
 
 TABLE3_HEADER = ("| step      | train reward | tilt | pan | test reward | tilt | pan |\n"
                  "|---:|---:|---:|---:|---:|---:|---:|")
+
+
+def write_records(out_dir: Path, records: dict[str, dict] | None) -> None:
+    """Write each ``records`` entry (file name: JSON content) into the run folder ``out_dir``, atomically."""
+    for name, content in (records or {}).items():
+        with atomic_write(Path(out_dir) / name) as tmp:
+            tmp.write_text(json.dumps(content, indent=1))

@@ -39,7 +39,8 @@ from ..envs.continuous import FrontalShotContinuousEnv
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
-from .logs import CsvTable
+
+from .logs import CsvTable, write_records
 
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
                "test_reward", "test_tilt", "test_pan", "test_sign_changes", "test_reversals")
@@ -110,6 +111,12 @@ PPO_PRESETS = {
     "smoke": PPOConfig(preset="smoke", total_steps=512, n_envs=2, n_steps=64, batch_size=32, n_epochs=2,
                        backend="lookup", eval_every=256, eval_episodes=6, eval_steps=5, seed=0),
 }
+
+
+def get_ppo_preset(name: str, **overrides) -> PPOConfig:
+    if name not in PPO_PRESETS:
+        raise ValueError(f"unknown PPO preset {name!r}: expected one of {sorted(PPO_PRESETS)}")
+    return PPO_PRESETS[name].replace(**overrides)
 
 
 def make_vec_env(config: PPOConfig, faces) -> VecTransposeImage:
@@ -200,8 +207,10 @@ def _line(row: dict) -> str:
             f"{row['test_pan']:5.2f}  (reward / tilt / pan)")
 
 
-def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bool = True) -> dict:
-    """Train a PPO agent in a new run folder; returns a summary (evaluations, best checkpoint, speed)."""
+def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bool = True,
+              records: dict[str, dict] | None = None) -> dict:
+    """Train a PPO agent in a new run folder; returns a summary (evaluations, best checkpoint, speed).
+    ``records``: JSON files (name: content) written beside config.json once the inputs are checked."""
     out = Path(out_dir)
     if (out / "config.json").exists():
         raise FileExistsError(f"{out} already holds a run: choose another folder")
@@ -210,6 +219,7 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
     check_randomize(config.randomize, config.backend, faces)  # and so does randomisation without live heads
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
+    write_records(out, records)
     started = time.perf_counter()
     with torch_threads(config.torch_threads), closing(make_vec_env(config, faces)) as env:
         model = make_ppo(config, env)

@@ -1,0 +1,273 @@
+"""Recipes: every training run the project ships, as data, and :func:`train`, the one way to run one.
+
+A recipe names its algorithm, its data set, the preset its config starts from and the fields it sets over it,
+its stages (a pose trunk fit on the same set first, where it has one) and so its selection split. The command
+line (``mjfrontal train --recipe NAME``, ``training/*.py``), the sweep's trials and Python all call
+:func:`train`, so the same recipe, seed and overrides give the same run, bit for bit::
+
+    from mjfrontal.training import train
+    train("sim2real")              # the main job: `MUJOCO_GL=egl python training/train_dqn.py`
+    train("smoke", out="runs/try")  # a few hundred steps on the built-in heads
+
+A run folder records its recipe (``recipe.json``), so ``train(resume=True, out=...)`` needs nothing else.
+"""
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..data.sources import DATASETS
+
+ALGORITHMS = ("dqn", "ppo", "pose")
+CROPS = ("annotated", "detector")
+TRUNK_FILE = "trunk.safetensors"  # the recipe's first stage, in the run folder
+RECIPE_FILE = "recipe.json"
+
+
+@dataclass(frozen=True)
+class Recipe:
+    """One training run as data.
+
+    :param name: the recipe's name (``mjfrontal train --recipe NAME``)
+    :param summary: one line: what it trains, for ``--help`` and the docs
+    :param algorithm: ``dqn`` (:func:`~mjfrontal.training.dqn.train_dqn`), ``ppo``
+        (:func:`~mjfrontal.training.ppo.train_ppo`) or ``pose`` (:func:`~mjfrontal.training.pose.train_pose`)
+    :param dataset: the faces it trains on: ``sim2real``, ``synthetic`` or ``hpid`` (the real faces: a path)
+    :param preset: the algorithm's preset the config starts from
+    :param config: config fields set over the preset
+    :param trunk: the first stage's :class:`~mjfrontal.agents.pose.PoseConfig` fields: a pose regressor fit on
+        the same set (seeded by the run's seed), whose weights start the DQN (``init_from``); None: no such stage
+    :param crop: the HPID's crops: at the annotated boxes (the paper's) or at the face detector's
+    :param threads: torch threads of a pose recipe (a DQN or PPO config carries its own)
+    """
+    name: str
+    summary: str
+    algorithm: str = "dqn"
+    dataset: str = "sim2real"
+    preset: str = "default"
+    config: Mapping[str, object] = field(default_factory=dict)
+    trunk: Mapping[str, object] | None = None
+    crop: str = "annotated"
+    threads: int = 1
+
+    def __post_init__(self):
+        object.__setattr__(self, "config", dict(self.config))  # a copy: the recipe is not changed through it
+        if self.trunk is not None:
+            object.__setattr__(self, "trunk", dict(self.trunk))
+        bad = [f"{name}={getattr(self, name)!r} (expected one of {choices})"
+               for name, choices in (("algorithm", ALGORITHMS), ("dataset", DATASETS), ("crop", CROPS))
+               if getattr(self, name) not in choices]
+        if self.trunk is not None and self.algorithm != "dqn":
+            bad.append(f"trunk with algorithm={self.algorithm!r} (a pose trunk starts a DQN)")
+        if self.crop == "detector" and self.dataset != "hpid":
+            bad.append(f"crop='detector' with dataset={self.dataset!r} (the detector crops the HPID's frames)")
+        if bad:
+            raise ValueError(f"invalid recipe {self.name!r}: " + ", ".join(bad))
+
+    def replace(self, **changes) -> Recipe:
+        return dataclasses.replace(self, **changes)
+
+    @property
+    def stages(self) -> tuple[str, ...]:
+        return ("pose", "dqn") if self.trunk is not None else (self.algorithm,)
+
+    def make_config(self, seed: int | None = None, **overrides):
+        """The algorithm's config: the preset, the recipe's fields, then ``overrides`` (and ``seed``)."""
+        fields = {**self.config, **overrides, **({} if seed is None else {"seed": seed})}
+        if self.algorithm == "dqn":
+            from .config import check_freeze, get_preset
+
+            config = get_preset(self.preset, **fields)
+            if self.trunk is None or "init_from" in fields:  # else the trunk stage gives init_from
+                check_freeze(config)
+            if config.select_on == "test" and self.dataset == "hpid":
+                raise ValueError(f"recipe {self.name!r} picks its checkpoint on the test split, which is the exam "
+                                 "on the real HPID (persons 11-15): train on the HPID with a recipe that selects on "
+                                 "train, e.g. --recipe default")
+            return config
+        if self.algorithm == "ppo":
+            from .ppo import get_ppo_preset
+
+            return get_ppo_preset(self.preset, **fields)
+        from ..agents.pose import PoseConfig
+
+        return PoseConfig(**fields)
+
+    def to_dict(self) -> dict:
+        return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+
+
+def _trunk_of(sim2real_pose_v1: str = "models/sim2real-pose-v1.safetensors") -> dict:
+    return {"init_from": sim2real_pose_v1, "freeze": "convolutions"}
+
+
+RECIPES: dict[str, Recipe] = {r.name: r for r in (
+    Recipe("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real pixel); "
+           "its held-out procedural persons pick the checkpoint",
+           config={"select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500,
+                   "eval_every": 12_500, "average": True},
+           trunk={"epochs": 12}),
+    Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
+           dataset="hpid"),
+    Recipe("paper", "the authors' DQN setting (800k steps) on the real HPID, best on train", dataset="hpid",
+           preset="paper"),
+    Recipe("synthetic", "the default DQN run on the built-in procedural heads", dataset="synthetic"),
+    Recipe("smoke", "a few hundred DQN steps on the built-in procedural heads (for tests)", dataset="synthetic",
+           preset="smoke"),
+    Recipe("hpid-trunk", "the default DQN run on the real HPID from sim2real-pose-v1's trunk, convolutions "
+           "frozen (the ten-seed table)", dataset="hpid", config=_trunk_of()),
+    Recipe("detector", "the DQN on the HPID cropped at the face detector's boxes (37.5k steps)", dataset="hpid",
+           crop="detector", config={"total_steps": 37_500, "eval_every": 12_500}),
+    Recipe("ppo", "PPO (commanded tilt/pan rates) on the live procedural 3D heads", algorithm="ppo",
+           dataset="synthetic"),
+    Recipe("ppo-hpid", "PPO on the real HPID billboard, trunk from the shipped DQN", algorithm="ppo",
+           dataset="hpid", config={"init_from": "models/dqn-default-hpid.safetensors"}),
+    Recipe("ppo-sim2real", "PPO on randomised live heads from sim2real-pose-v1's trunk (no real pixel)",
+           algorithm="ppo", dataset="synthetic",
+           config={"randomize": 1.0, "init_from": "models/sim2real-pose-v1.safetensors", "total_steps": 100_000,
+                   "eval_every": 20_000}),
+    Recipe("ppo-smoke", "a few hundred PPO steps on the lookup twin (for tests)", algorithm="ppo",
+           dataset="synthetic", preset="smoke"),
+    Recipe("pose", "the paper's pose regressor baseline on the real HPID (40 epochs)", algorithm="pose",
+           dataset="hpid", threads=2),
+    Recipe("pose-synthetic", "the pose regressor on the built-in procedural heads", algorithm="pose",
+           dataset="synthetic", threads=2),
+    Recipe("pose-detector", "the pose regressor on the HPID cropped at the face detector's boxes, shift 6",
+           algorithm="pose", dataset="hpid", crop="detector", config={"shift": 6, "seed": 1}),
+)}
+
+
+def get_recipe(recipe: str | Recipe) -> Recipe:
+    if isinstance(recipe, Recipe):
+        return recipe
+    if recipe not in RECIPES:
+        raise ValueError(f"unknown recipe {recipe!r}: expected one of {sorted(RECIPES)}")
+    return RECIPES[recipe]
+
+
+def default_out(recipe: Recipe) -> Path:
+    return Path("runs") / recipe.name
+
+
+def recorded_recipe(out: str | os.PathLike) -> dict | None:
+    """What ``out/recipe.json`` says the run is (recipe, seed, data, overrides), or None without one."""
+    path = Path(out) / RECIPE_FILE
+    if not path.is_file():
+        return None
+    try:
+        record = json.loads(path.read_text())
+        return {"recipe": Recipe(**record["recipe"]), "seed": record["seed"], "overrides": record["overrides"]}
+    except (ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"{path} is not a recipe record ({exc}); delete the run folder or give --recipe") from None
+
+
+def load_data(recipe: Recipe, hpid: str | os.PathLike | None = None, cache_dir=None, progress: bool = True):
+    """The recipe's training faces, and the real HPID to score beside them for information (a sim-to-real
+    recipe given a path; else None). ``hpid`` or $MJFRONTAL_HPID is read once, here."""
+    from ..data.hpid import HPIDError, load_hpid, resolve_path
+
+    path = resolve_path(hpid)
+    if recipe.dataset == "hpid":
+        if path is None:
+            raise HPIDError(f"recipe {recipe.name!r} trains on the real HPID: give --hpid PATH (or set "
+                            "$MJFRONTAL_HPID), or --dataset synthetic for the built-in heads")
+        return load_hpid(path, cache_dir=cache_dir, progress=progress, crop=recipe.crop), None
+    if recipe.dataset == "sim2real":
+        from ..data.sim2real import sim2real_faces
+
+        faces = sim2real_faces(cache_dir=cache_dir, workers=2, progress=progress)
+        real = None if path is None else load_hpid(path, cache_dir=cache_dir, progress=progress)
+        return faces, real
+    from ..data.synthetic.dataset import load_synthetic
+
+    return load_synthetic(cache_dir=cache_dir, progress=progress), None
+
+
+def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: str | os.PathLike | None = None,
+          hpid: str | os.PathLike | None = None, dataset: str | None = None, cache_dir=None,
+          resume: bool = False, progress: bool = True, **overrides) -> dict:
+    """Run ``recipe`` (a name of :data:`RECIPES` or a :class:`Recipe`; default ``sim2real``, the main job, or on
+    ``resume`` the one the run folder records) into the folder ``out``.
+
+    :param seed: the run's seed (default: the preset's); the trunk stage is seeded by it too
+    :param out: the run folder (default ``runs/<recipe>``; for a pose recipe, the weights file
+        ``runs/<recipe>.safetensors``)
+    :param hpid: the HPID folder (default ``$MJFRONTAL_HPID``): trained on by an ``hpid`` recipe, scored for
+        information only by ``sim2real``; never a reason to change the data set
+    :param dataset: another data set for the recipe (``--dataset``)
+    :param resume: continue the run in ``out`` (its ``recipe.json`` names the recipe unless one is given)
+    :param overrides: config fields set over the recipe's (``total_steps=...``)
+    :return: the algorithm's summary of the run
+    """
+    if resume and out is not None and (record := recorded_recipe(out)) is not None:
+        recipe = record["recipe"] if recipe is None else recipe
+        seed = record["seed"] if seed is None else seed
+        overrides = {**record["overrides"], **overrides}
+    recipe = get_recipe("sim2real" if recipe is None else recipe)
+    if dataset is not None and dataset != recipe.dataset:
+        recipe = recipe.replace(dataset=dataset)
+    if recipe.algorithm == "pose":
+        out = Path(out) if out is not None else default_out(recipe).with_suffix(".safetensors")
+    else:
+        out = Path(out) if out is not None else default_out(recipe)
+    stage_trunk = recipe.trunk is not None and "init_from" not in overrides
+    config = recipe.make_config(seed, **overrides)  # bad settings fail before the data loads
+    _check_out(recipe, out, resume, stage_trunk)
+    faces, real = load_data(recipe, hpid, cache_dir, progress)
+    if recipe.algorithm == "pose":
+        from .config import torch_threads
+        from .pose import train_pose
+
+        with torch_threads(recipe.threads):
+            return train_pose(config, faces, out, progress=progress)
+    if recipe.algorithm == "ppo":
+        from .ppo import train_ppo
+
+        return train_ppo(config, faces, out, progress=progress, records=_record(recipe, seed, overrides))
+    from .dqn import train_dqn
+
+    if stage_trunk:
+        config = config.replace(init_from=str(_fit_trunk(recipe, config, faces, out, progress)))
+    resuming = resume and (out / "config.json").exists()
+    return train_dqn(config, faces, out, resume=resuming, progress=progress, real_faces=real,
+                     new_run_checked=not resuming, records=_record(recipe, seed, overrides))
+
+
+def _check_out(recipe: Recipe, out: Path, resume: bool, stage_trunk: bool) -> None:
+    """The run folder's checks, once, before any data loads: writable, and a new run where one is started
+    (:func:`~mjfrontal.training.dqn.check_new_run`, before the trunk stage and before recipe.json is written)."""
+    from ..files import check_output, check_output_dir
+
+    if recipe.algorithm == "pose":
+        check_output(out, "--out", (".safetensors",))
+        return
+    check_output_dir(out, "--out")
+    if resume and (out / "config.json").exists():
+        return  # train_dqn checks the run it resumes
+    if resume and not (stage_trunk and out.is_dir()):
+        raise FileNotFoundError(f"cannot resume: no {out / 'config.json'} (no run was started in {out})")
+    if recipe.algorithm == "dqn":  # a new run, or one stopped in its trunk stage
+        from .dqn import check_new_run
+
+        check_new_run(out)
+
+
+def _fit_trunk(recipe: Recipe, config, faces, out: Path, progress: bool) -> Path:
+    """The recipe's first stage: the pose regressor of ``faces``' train split, seeded by the run's seed, on the
+    DQN's pinned torch threads (no result depends on the cores). Reused when the run folder has it."""
+    from ..agents.pose import PoseConfig
+    from .config import torch_threads
+    from .trunk import pose_trunk
+
+    trunk_config = PoseConfig(**{**recipe.trunk, "seed": config.seed})
+    with torch_threads(config.resolved().torch_threads):
+        return pose_trunk(faces, out / TRUNK_FILE, trunk_config, progress=progress)
+
+
+def _record(recipe: Recipe, seed: int | None, overrides: dict) -> dict[str, dict]:
+    """What the run folder records of its recipe (``recipe.json``), read back by :func:`recorded_recipe`."""
+    return {RECIPE_FILE: {"recipe": recipe.to_dict(), "seed": seed, "overrides": overrides}}
