@@ -1,7 +1,7 @@
 """The final tilt and pan of every episode from every start on the real persons 1-10, before and after the
 tilt-bias fix of rule 24-1 (docs/sim2real-recipe.md): ``docs/sim2real_bias.png``.
 
-    python docs/make_bias_figure.py --hpid ../shared/hpid --before models/sim2real-dqn.safetensors \\
+    python docs/make_bias_figure.py --hpid ../shared/hpid --before models/sim2real-dqn-v1.safetensors \\
         --after runs/s2r-seed1/best.safetensors
 """
 import argparse

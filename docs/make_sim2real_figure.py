@@ -87,7 +87,7 @@ def main() -> None:
     parser.add_argument("--hpid", required=True)
     parser.add_argument("--before", default="models/pose-synthetic.safetensors")
     parser.add_argument("--after-v1", default="models/sim2real-pose-v1.safetensors")
-    parser.add_argument("--after", default="models/sim2real-pose.safetensors")
+    parser.add_argument("--after", default="models/sim2real-pose-v2.safetensors")
     parser.add_argument("--reveal-test", action="store_true",
                         help="the pose figure on the exam persons 11-15: once per shipped model")
     args = parser.parse_args()

@@ -18,8 +18,11 @@ SHIPPED = [
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (4.33, 20.46, 6.27), (7.21, 12.36, 5.58)),
-    ("sim2real-pose.safetensors", "hpid", "lookup", (3.68, 20.46, 7.59), (5.67, 15.84, 4.68)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (3.27, 23.10, 7.65), (3.80, 20.97, 6.03)),
+    ("sim2real-pose.safetensors", "hpid", "lookup", (3.57, 19.71, 9.18), (4.87, 16.98, 7.89)),
+    # the main job's model and trunk before issue 27 pinned the versions and seeded the trunk by the run's seed
+    ("sim2real-dqn-v1.safetensors", "hpid", "lookup", (4.33, 20.46, 6.27), (7.21, 12.36, 5.58)),
+    ("sim2real-pose-v2.safetensors", "hpid", "lookup", (3.68, 20.46, 7.59), (5.67, 15.84, 4.68)),
     ("sim2real-pose-v1.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
@@ -51,7 +54,8 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
 
 
 @pytest.mark.parametrize("name, train_mae, test_mae", [
-    ("sim2real-pose.safetensors", (16.90, 13.29), (14.61, 12.68)),  # inside the 15 / 15 milestone
+    ("sim2real-pose.safetensors", (18.03, 14.85), (15.84, 13.92)),
+    ("sim2real-pose-v2.safetensors", (16.90, 13.29), (14.61, 12.68)),
     ("sim2real-pose-v1.safetensors", (19.45, 16.02), (18.85, 15.11)),
 ])
 def test_sim2real_pose_regressor_reads_real_faces(faces, name, train_mae, test_mae):
