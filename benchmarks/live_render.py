@@ -1,29 +1,31 @@
-"""Where a live-head step's time goes, on one core, in one run: the flight, the observation's render, and what
-each cheaper render would cost in pixels. It measures the attempts at the live heads' 1,000 steps/s goal.
+"""Where a live-head step's time goes, on one core, in one run: the flight, and the observation of a live head at
+each level of detail (``HEAD_DETAILS``) against the billboard's, with each level's pixel error against "full".
 
-    python benchmarks/live_render.py [--frames 300] [--repeats 3]
+    python benchmarks/live_render.py [--frames 300] [--repeats 3] [--sheet docs/live_head_detail.png]
 
 Rows, each the best of ``--repeats``:
   - flight: ``move_to`` along a random walk of the discrete env's one-cell moves (physics and controller, no render);
-  - the observation of a live head as the envs draw it (update_scene + render + read back, 64x64);
-  - the same with no light at all, and with no geometry at all (the render's fixed cost);
-  - the head's skull rebuilt one and two icosphere subdivisions coarser (a level of detail), with its mean abs
-    pixel difference from the frame as shipped over the same poses;
-  - the billboard's observation, for comparison.
-The poses are the discrete env's grid, each series the same; software rendering (llvmpipe under EGL here)
-sets most of the cost, so a GPU's EGL would give other figures.
+  - the observation of a live head at each level of detail, as the envs draw it (the frame's billboard pick, the
+    render model synced to the flown state, update_scene, render, read back; 64x64), with its triangles (mean
+    over the 30 heads), its ms against the billboard's, and its pixel error against "full": mean abs and 99th
+    percentile of |difference| over every pixel and channel of the frames, in grey levels of 255;
+  - the billboard's observation, as the envs draw it.
+The poses are ``--frames`` (series, tilt, pan) drawn from ``default_rng(0)``: every series alike, tilt and pan
+uniform over the MDP's continuous ranges. ``--sheet`` writes a contact sheet of a few persons at each level
+beside "full". Software rendering (llvmpipe under EGL here) sets most of the cost, so a GPU's EGL would give
+other figures.
 """
 import argparse
-import contextlib
-import functools
 import os
 import time
 
+import cv2
 import numpy as np
 import torch
 
-from mjfrontal.data import TILTS, PANS, load_faces
-from mjfrontal.data.synthetic import shape
+from mjfrontal.data import PANS, TILTS, load_faces
+from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
+from mjfrontal.data.synthetic.shape import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.sim import MujocoBackend
 
 
@@ -36,22 +38,10 @@ def best_ms(run, n: int, repeats: int) -> float:
     return 1e3 * best / n
 
 
-@contextlib.contextmanager
-def skull_subdivisions(n: int):
-    """Build skulls from an icosphere of ``n`` subdivisions (the shipped heads use shape.SUBDIVISIONS): the
-    skull is the one caller of ``shape.sphere`` with its default subdivision."""
-    saved = shape.sphere
-    shape.sphere = functools.partial(saved, n)
-    try:
-        yield
-    finally:
-        shape.sphere = saved
-
-
-def poses(n: int) -> list[tuple[float, float]]:
+def poses(n: int, n_series: int) -> list[tuple[int, float, float]]:
     rng = np.random.default_rng(0)
-    return [(float(TILTS[i]), float(PANS[j])) for i, j in zip(rng.integers(0, len(TILTS), n),
-                                                               rng.integers(0, len(PANS), n))]
+    return [(int(s), float(t), float(p)) for s, t, p in zip(rng.integers(0, n_series, n), rng.uniform(*TILT_RANGE, n),
+                                                            rng.uniform(*PAN_RANGE, n))]
 
 
 def walk(n: int) -> list[tuple[float, float]]:
@@ -63,78 +53,95 @@ def walk(n: int) -> list[tuple[float, float]]:
     return out
 
 
-def frames(backend: MujocoBackend, at: list[tuple[float, float]]) -> np.ndarray:
+def frames(backend: MujocoBackend, at) -> np.ndarray:
     out = []
-    for tilt, pan in at:
-        backend.reset(0, tilt, pan)
+    for series, tilt, pan in at:
+        backend.reset(series, tilt, pan)
         out.append(backend.observation())
     return np.stack(out)
 
 
-def render_ms(backend: MujocoBackend, at, repeats: int, scene_hook=None) -> float:
-    """ms per observation at these poses, with ``scene_hook(mjvScene)`` applied after each update_scene."""
-    fr = backend.renderer
+def render_ms(backend: MujocoBackend, at, repeats: int) -> float:
+    """ms per observation at these poses (the drone placed beforehand: the clock runs over the render alone)."""
     states = []
-    for tilt, pan in at:
-        backend.reset(0, tilt, pan)
-        backend.observation()  # compiles the head once, frames the camera
-        states.append(backend.data.qpos.copy())
-    target, drawn = fr._target(backend.data)
+    for series, tilt, pan in at:
+        backend.reset(series, tilt, pan)
+        backend.observation()  # compiles the series' head once
+        states.append((series, backend.data.qpos.copy()))
+    renderer, data = backend.renderer, backend.data
     out = np.empty((backend.params.obs_size,) * 2 + (3,), np.uint8)
 
     def run():
-        for q in states:
-            backend.data.qpos[:] = q
-            t, d = fr._target(backend.data)
-            t.obs.update_scene(d, fr._gimbal, fr._obs_opt)
-            t.obs.scene.nlight = fr._nlight
-            if scene_hook is not None:
-                scene_hook(t.obs.scene)
-            t.obs.render(out=out)
+        for series, q in states:
+            renderer.series = series
+            data.qpos[:] = q
+            renderer.observation(data, out)
     return best_ms(run, len(states), repeats)
+
+
+def pixel_error(frames: np.ndarray, full: np.ndarray) -> tuple[float, float]:
+    diff = np.abs(frames.astype(np.int16) - full)
+    return float(diff.mean()), float(np.percentile(diff, 99))
+
+
+def sheet(path: str, levels: dict, errors: dict, persons=(0, 7, 13, 22), poses_=((0, 0), (15, -45), (-30, 75)),
+          scale: int = 2) -> None:
+    """Rows: the levels ("full" first), each labelled with its error; columns: persons x poses."""
+    rows = []
+    for name, backend in levels.items():
+        cells = [frames(backend, [(s, t, p)])[0] for s in persons for t, p in poses_]
+        row = np.hstack([np.pad(c, ((2, 2), (2, 2), (0, 0)), constant_values=255) for c in cells])
+        row = cv2.resize(row, None, fx=scale, fy=scale, interpolation=cv2.INTER_NEAREST)
+        mean, p99 = errors[name]
+        label = np.full((row.shape[0], 200, 3), 255, np.uint8)
+        tri = backend.renderer.scene.live_heads.model(persons[0]).nmeshface
+        for k, text in enumerate((name, f"{tri:,} triangles", f"mean |d| {mean:.2f}", f"p99 |d| {p99:.0f}")):
+            cv2.putText(label, text, (6, 28 + 26 * k), cv2.FONT_HERSHEY_SIMPLEX, 0.55, (0, 0, 0), 1, cv2.LINE_AA)
+        rows.append(np.hstack([label, row]))
+    cv2.imwrite(path, cv2.cvtColor(np.vstack(rows), cv2.COLOR_RGB2BGR))
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--frames", type=int, default=300, help="poses per row")
     parser.add_argument("--repeats", type=int, default=3)
+    parser.add_argument("--sheet", default=None, help="write the contact sheet of the levels to this PNG")
     args = parser.parse_args()
     torch.set_num_threads(1)
     os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    at = poses(args.frames)
     live = load_faces(dataset="synthetic", progress=False)
-    rows = []
-
-    with MujocoBackend(live.grid, heads=live.heads) as backend:
-        hops = walk(args.frames + 1)
+    at = poses(args.frames, live.n_series)
+    levels = {name: MujocoBackend(live.grid, heads=live.heads, head_detail=name) for name in HEAD_DETAILS}
+    billboard = MujocoBackend(live.grid)
+    try:
+        backend, hops = levels["full"], walk(args.frames + 1)
 
         def fly():
             for tilt, pan in hops[1:]:
                 backend.move_to(tilt, pan)
         backend.reset(0, *hops[0])
-        rows.append(("flight, one grid cell a step (no render)", best_ms(fly, args.frames, args.repeats), None))
-        shipped = frames(backend, at)
-        rows.append(("live head, as the envs draw it", render_ms(backend, at, args.repeats), 0.0))
-        rows.append(("live head, no light", render_ms(backend, at, args.repeats,
-                                                       lambda s: setattr(s, "nlight", 0)), None))
-        rows.append(("live head, no geometry (fixed cost)", render_ms(backend, at, args.repeats,
-                                                                       lambda s: setattr(s, "ngeom", 0)), None))
-        faces = backend.renderer.scene.live_heads.model(0).nmeshface
-    for coarser in (1, 2):
-        with skull_subdivisions(shape.SUBDIVISIONS - coarser), MujocoBackend(live.grid, heads=live.heads) as lod:
-            diff = float(np.abs(frames(lod, at).astype(np.int16) - shipped).mean())
-            label = (f"skull {coarser} subdivision{'s' if coarser > 1 else ''} coarser "
-                     f"({lod.renderer.scene.live_heads.model(0).nmeshface:,} of {faces:,} triangles)")
-            rows.append((label, render_ms(lod, at, args.repeats), diff))
-    with MujocoBackend(live.grid) as backend:
-        rows.append(("billboard, as the envs draw it", render_ms(backend, at, args.repeats), None))
-
-    fly_ms = rows[0][1]
-    print("| what | ms per step or frame | steps/s with the flight | mean abs pixel change |")
-    print("|---|---:|---:|---:|")
-    for label, ms, diff in rows:
-        rate = 1e3 / ms if label.startswith("flight") else 1e3 / (fly_ms + ms)
-        print(f"| {label} | {ms:.3f} | {rate:,.0f} | {'–' if diff is None else f'{diff:.2f}'} |")
+        fly_ms = best_ms(fly, args.frames, args.repeats)
+        full = frames(levels["full"], at).astype(np.int16)
+        errors = {name: pixel_error(frames(b, at), full) for name, b in levels.items()}
+        board_ms = render_ms(billboard, at, args.repeats)
+        ms = {name: render_ms(b, at, args.repeats) for name, b in levels.items()}
+        print(f"{args.frames} poses (series, tilt, pan), best of {args.repeats}; default level {HEAD_DETAIL!r}")
+        print("| what | triangles | ms per step or frame | vs billboard frame | steps/s with the flight "
+              "| mean abs pixel error | p99 pixel error |")
+        print("|---|---:|---:|---:|---:|---:|---:|")
+        print(f"| flight, one grid cell a step (no render) | – | {fly_ms:.3f} | – | {1e3 / fly_ms:,.0f} | – | – |")
+        for name, b in levels.items():
+            heads = b.renderer.scene.live_heads
+            tri = np.mean([heads.model(s).nmeshface for s in heads.built()])
+            mean, p99 = errors[name]
+            print(f"| live head, `{name}` | {tri:,.0f} | {ms[name]:.3f} | {ms[name] / board_ms:.1f}× "
+                  f"| {1e3 / (fly_ms + ms[name]):,.0f} | {mean:.2f} | {p99:.0f} |")
+        print(f"| billboard | 2 | {board_ms:.3f} | 1.0× | {1e3 / (fly_ms + board_ms):,.0f} | – | – |")
+        if args.sheet:
+            sheet(args.sheet, levels, errors)
+    finally:
+        for b in (*levels.values(), billboard):
+            b.close()
 
 
 if __name__ == "__main__":

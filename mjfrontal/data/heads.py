@@ -9,6 +9,7 @@ photo-textured one, say) is one module with a class of these three members; the 
 """
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Protocol, runtime_checkable
 
@@ -39,18 +40,26 @@ class HeadModel(Protocol):
         frame."""
 
 
-def head_model(heads) -> HeadModel | None:
+def head_model(heads, detail: str | None = None) -> HeadModel | None:
     """``heads`` as a HeadModel: None, a HeadModel, or a sequence of procedural ``HeadParams`` (as a FaceSet
-    of the built-in heads holds them), else a ValueError naming what was expected."""
+    of the built-in heads holds them), else a ValueError naming what was expected. ``detail`` (a key of
+    :data:`~mjfrontal.data.synthetic.shape.HEAD_DETAILS`) sets the procedural heads' level of detail (None:
+    their default); another kind of head draws itself as it does."""
+    from .synthetic.procedural import ProceduralHeads
+    from .synthetic.shape import HEAD_DETAIL, check_head_detail
+
+    if detail is not None:
+        check_head_detail(detail)
+    if isinstance(heads, ProceduralHeads):
+        return heads if detail is None else dataclasses.replace(heads, detail=detail)
     if heads is None or isinstance(heads, HeadModel):
         return heads
     if isinstance(heads, Sequence) and not isinstance(heads, (str, bytes)):
         from .synthetic.head import HeadParams
-        from .synthetic.procedural import ProceduralHeads
 
         bad = [i for i, h in enumerate(heads) if not isinstance(h, HeadParams)]
         if heads and not bad:
-            return ProceduralHeads(tuple(heads))
+            return ProceduralHeads(tuple(heads), detail=detail or HEAD_DETAIL)
         if bad:
             raise ValueError(f"heads[{bad[0]}] is a {type(heads[bad[0]]).__name__}, expected a HeadParams")
     raise ValueError(f"heads must be a HeadModel (mjfrontal.data.heads) or a non-empty sequence of HeadParams, "

@@ -70,11 +70,11 @@ class LookupBackend:
 BACKENDS = ("lookup", "mujoco")
 
 
-def make_backend(name: str, faces: FaceSet) -> Backend:
+def make_backend(name: str, faces: FaceSet, head_detail: str | None = None) -> Backend:
     if name == "lookup":
         return LookupBackend(faces)
     if name == "mujoco":
         from ..sim.backend import MujocoBackend  # imports MuJoCo's GL only when asked for
 
-        return MujocoBackend(faces.grid, heads=faces.heads)
+        return MujocoBackend(faces.grid, heads=faces.heads, head_detail=head_detail)
     raise ValueError(f"backend must be one of {BACKENDS}, got {name!r}")

@@ -19,16 +19,18 @@ class MujocoBackend:
         params: SimParams (defaults: the documented nominal setup).
         heads: one procedural ``HeadParams`` per series to fly around live 3D heads (seen at the exact
             continuous pose) instead of the billboard of face images.
+        head_detail: the procedural heads' level of detail (a key of
+            :data:`~mjfrontal.data.synthetic.shape.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
         wide: the drone camera's wide frame (``wide_frame``, for a face detector): its size and fixed field of
             view (default ``WideParams()``); its renderer is made on the first wide frame.
     """
 
     def __init__(self, faces: np.ndarray, params: SimParams | None = None, heads=None,
-                 wide: WideParams | None = None):
+                 wide: WideParams | None = None, head_detail: str | None = None):
         self.params = params or SimParams()
         if not isinstance(self.params, SimParams):
             raise ValueError(f"params must be a SimParams, got {type(self.params).__name__}")
-        self.scene = build_scene(faces, self.params, heads=heads)
+        self.scene = build_scene(faces, self.params, heads=heads, head_detail=head_detail)
         self.data = mujoco.MjData(self.scene.model)
         self.flight = Flight(self.scene, self.data, self.params)
         self.renderer = FaceRenderer(self.scene, self.params)

@@ -166,16 +166,19 @@ def _spec(params: SimParams, template) -> mujoco.MjSpec:
 
 
 def build_scene(faces: np.ndarray, params: SimParams | None = None,
-                template: str | os.PathLike | resources.abc.Traversable = TEMPLATE, heads=None) -> Scene:
+                template: str | os.PathLike | resources.abc.Traversable = TEMPLATE, heads=None,
+                head_detail: str | None = None) -> Scene:
     """Compile the scene for these faces ((n_series, 7, 13, 64, 64, 3) uint8) and parameters.
 
     ``template``: the MJCF to start from (default the shipped one; it names no other file).
     ``heads``: a head model (:class:`mjfrontal.data.heads.HeadModel`, or one procedural ``HeadParams`` per
     series) to fly around live 3D heads instead of the face billboard.
+    ``head_detail``: the procedural heads' level of detail (a key of
+    :data:`~mjfrontal.data.synthetic.shape.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
     """
     params = params or SimParams()
     faces = check_faces(faces)
-    heads = head_model(heads)
+    heads = head_model(heads, head_detail)
     if heads is not None and len(heads) != faces.shape[0]:
         raise ValueError(f"heads must hold one head per series ({faces.shape[0]}), got {len(heads)}")
     if isinstance(template, (str, os.PathLike)):

@@ -5,6 +5,9 @@ head frame (origin at the head centre, face along +x, +z up). Geom masses are se
 so that a head on a moving body weighs what a head does. A scene that has its own neck passes ``neck=False``.
 ``texture`` > 0 puts procedural skin and hair textures (``texture.py``) of that strength on the skin and hair
 meshes; 0, the default, adds exactly the flat-coloured head it always did.
+``detail`` (:data:`~mjfrontal.data.synthetic.shape.HEAD_DETAILS`) is the skull's level of detail and the
+tessellation of the model's primitives: a level other than "full" sets the spec's ``visual.quality``, which holds
+for the whole model (the live heads' render models hold their head alone).
 ``face_box_centres`` gives where the face boxes of a set of heads are centred without building them again.
 """
 from __future__ import annotations
@@ -17,6 +20,7 @@ import numpy as np
 
 from .head import HeadParams
 from .parts import build
+from .shape import HEAD_DETAILS, Detail
 from .texture import hair_texture, skin_texture, spherical_uv
 
 _MASS = {"skull": 4.0, "neck": 1.0}  # kg; every other part 10 g
@@ -32,9 +36,12 @@ class FacePoints(NamedTuple):
 
 
 def add_head(body: mujoco.MjsBody, spec: mujoco.MjSpec, params: HeadParams, prefix: str = "head_",
-             group: int = 0, neck: bool = True, texture: float = 0.0) -> FacePoints:
+             group: int = 0, neck: bool = True, texture: float = 0.0,
+             detail: Detail = HEAD_DETAILS["full"]) -> FacePoints:
     """Add head ``params`` to ``body`` of ``spec``; returns the face points (for face boxes)."""
-    g = build(params)
+    g = build(params, detail)
+    if detail.primitives is not None:
+        spec.visual.quality.numslices, spec.visual.quality.numstacks = detail.primitives
     for part, mat in g.materials.items():
         spec.add_material(name=prefix + part, rgba=list(mat.rgba), specular=mat.specular,
                           shininess=mat.shininess, reflectance=0.0)

@@ -9,14 +9,16 @@ import numpy as np
 import trimesh
 
 from .head import HeadParams
-from .shape import (Geometry, Material, Mesh, Primitive, Skull, Surface, _gauss, _quat_from_matrix, _rot,
-                    eye_centre, face_point, shell, skull_surface, smoothstep, sphere, vertex_normals)
+from .shape import (HEAD_DETAILS, Detail, Geometry, Material, Mesh, Primitive, Skull, Surface, _gauss,
+                    _quat_from_matrix, _rot, eye_centre, face_point, shell, skull_surface, smoothstep, sphere,
+                    vertex_normals)
 
 
-def build(p: HeadParams) -> Geometry:
-    """All meshes, primitives and materials of head ``p``, in the head frame."""
+def build(p: HeadParams, detail: Detail = HEAD_DETAILS["full"]) -> Geometry:
+    """All meshes, primitives and materials of head ``p``, in the head frame, the skull and its shells at
+    ``detail``'s sphere."""
     skull = Skull(p)
-    s = skull_surface(p, skull)
+    s = skull_surface(p, skull, detail)
     g = Geometry(materials=_materials(p))
     x, y, z = s.base.T
     phi = np.degrees(np.abs(np.arctan2(y, x)))  # 0 at the face, 180 at the back

@@ -25,6 +25,29 @@ FOCUS_AXIS = (1.0, 0.0, -0.35)  # the direction of the nose tip, where the mesh 
 
 
 @dataclass(frozen=True)
+class Detail:
+    """A level of detail of the live heads: the skull's sphere (None: the icosphere of SUBDIVISIONS, else a
+    geodesic sphere of this many divisions per icosahedron edge, 20 n^2 faces) and the slices and stacks of
+    MuJoCo's primitives (the eyes, the ears' lobes; None: MuJoCo's default tessellation)."""
+
+    frequency: int | None
+    primitives: tuple[int, int] | None
+
+
+# Chosen by the rule in docs/benchmarks.md (the pixel error of the 64 x 64 observation against "full").
+HEAD_DETAILS = {"full": Detail(None, None), "high": Detail(28, (12, 6)), "medium": Detail(24, (12, 6)),
+                "low": Detail(20, (12, 6)), "lowest": Detail(16, (12, 6))}
+HEAD_DETAIL = "medium"  # the envs' default (their v1 ids); v0 draws "full"
+
+
+def check_head_detail(detail) -> Detail:
+    """The Detail named ``detail`` (a key of HEAD_DETAILS), else a ValueError naming the choices."""
+    if not isinstance(detail, str) or detail not in HEAD_DETAILS:
+        raise ValueError(f"head_detail must be one of {tuple(HEAD_DETAILS)}, got {detail!r}")
+    return HEAD_DETAILS[detail]
+
+
+@dataclass(frozen=True)
 class Mesh:
     name: str
     vertices: np.ndarray  # (N, 3) float
@@ -107,10 +130,30 @@ def _rot(axis: str, deg: float) -> np.ndarray:
             "z": np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]])}[axis]
 
 
-@lru_cache(maxsize=4)
-def sphere(subdiv: int = SUBDIVISIONS, focus: float = FOCUS, axis: tuple = FOCUS_AXIS):
-    """Unit directions and faces of an icosphere whose angle a from ``axis`` is mapped to a - focus*sin(a)."""
-    ico = trimesh.creation.icosphere(subdivisions=subdiv)
+def geodesic(frequency: int) -> trimesh.Trimesh:
+    """The icosahedron with each face cut into frequency^2 triangles on a flat barycentric grid, projected onto
+    the unit sphere (any face count 20 n^2, where the icosphere's subdivisions step by 4x)."""
+    ico = trimesh.creation.icosahedron()
+    corners, n = np.asarray(ico.vertices), frequency
+    ij = [(i, j) for i in range(n + 1) for j in range(n + 1 - i)]
+    index = {p: k for k, p in enumerate(ij)}
+    w = np.array([(i, j, n - i - j) for i, j in ij], float) / n
+    local = [(index[i, j], index[i + 1, j], index[i, j + 1]) for i in range(n) for j in range(n - i)]
+    local += [(index[i + 1, j], index[i + 1, j + 1], index[i, j + 1]) for i in range(n) for j in range(n - i - 1)]
+    local = np.array(local)
+    v = np.concatenate([w @ corners[face] for face in ico.faces])
+    f = np.concatenate([local + k * len(ij) for k in range(len(ico.faces))])
+    mesh = trimesh.Trimesh(v / np.linalg.norm(v, axis=1, keepdims=True), f, process=False)
+    mesh.merge_vertices()  # the points shared by neighbouring faces
+    return mesh
+
+
+@lru_cache(maxsize=8)
+def sphere(subdiv: int = SUBDIVISIONS, focus: float = FOCUS, axis: tuple = FOCUS_AXIS,
+           frequency: int | None = None):
+    """Unit directions and faces of an icosphere (or, with ``frequency``, the geodesic sphere of that many
+    divisions per edge) whose angle a from ``axis`` is mapped to a - focus*sin(a)."""
+    ico = trimesh.creation.icosphere(subdivisions=subdiv) if frequency is None else geodesic(frequency)
     u, f = np.array(ico.vertices), np.array(ico.faces, np.int64)
     ax = np.asarray(axis, float) / np.linalg.norm(axis)
     cos = np.clip(u @ ax, -1, 1)
@@ -241,8 +284,8 @@ class Surface:
     base_n: np.ndarray
 
 
-def skull_surface(p: HeadParams, skull: Skull) -> Surface:
-    u, f = sphere()
+def skull_surface(p: HeadParams, skull: Skull, detail: Detail = HEAD_DETAILS["full"]) -> Surface:
+    u, f = sphere(frequency=detail.frequency)
     base = skull.radial(u)
     bn = vertex_normals(base, f)
     v = base + bn * _relief(p, base, bn, skull)[:, None]
