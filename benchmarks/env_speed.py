@@ -124,6 +124,7 @@ def env_rate(make, actions, repeats: int) -> float:
 def gl_device(backend) -> str:
     """GL_RENDERER and GL_VENDOR of the context the billboard frames are drawn in."""
     try:
+        backend.observation()  # makes the renderer's context
         backend.renderer._billboard.obs._gl_context.make_current()
         from OpenGL import GL
         names = (GL.glGetString(GL.GL_RENDERER), GL.glGetString(GL.GL_VENDOR), GL.glGetString(GL.GL_VERSION))

@@ -13,7 +13,9 @@ A look (:mod:`mjfrontal.sim.look`, ``set_look``) randomises the live render: the
 wall, the scene's lamps after each update_scene, the camera's frame and zoom, and the observation's image effects.
 
 Which OpenGL backend is used is MuJoCo's choice from $MUJOCO_GL (egl, osmesa, glfw), read when mujoco is
-first imported; mjfrontal.sim defaults it to egl.
+first imported; mjfrontal.sim defaults it to egl. No GL context is made before the first frame (or view), so
+an env built and closed in a parent process (as Gymnasium's AsyncVectorEnv does, to read the spaces) leaves
+nothing for its forked workers to inherit: each worker makes its own contexts.
 """
 from __future__ import annotations
 
@@ -96,8 +98,10 @@ class FaceRenderer:
         self._wall = int(live)  # the skybox: the plain wall behind a live head
         self._mesh_rot = tuple(scene.billboard_rot.ravel().tolist())
         self._mesh_off = tuple(scene.billboard_off.tolist())
-        # what is drawn: the scene's own model (billboard), else one target per live series, made on first use
-        self._billboard = None if live else _Target(m, None, _renderer(m, size))
+        # what is drawn: the scene's own model (billboard), else one target per live series; each made on its first
+        # frame, so that a process that only builds an env (a vector env's parent, before it forks) has no context
+        self._live = live
+        self._billboard: _Target | None = None
         self._live_targets: dict[int, _Target] = {}
         self._open = True
         self.series = 0  # the series shown: its atlas on the billboard, or (live heads) its head
@@ -109,14 +113,17 @@ class FaceRenderer:
     def set_look(self, look: Look | None) -> None:
         """Randomise the live render with ``look`` from the next frame on (None: the plain render). Its image
         effects' noise restarts from the look's seed."""
-        if look is not None and self._billboard is not None:
+        if look is not None and not self._live:
             raise ValueError("a look randomises the live 3D heads' render; this scene shows the face billboard")
         self.look, self._frames = look, None if look is None else look.frames()
 
     def _target(self, data: mujoco.MjData) -> tuple[_Target, mujoco.MjData]:
         """What to draw now and the data to draw it at: the scene's model at ``data`` (billboard); the current
         series' render model at ``data``'s state, copied into its own data (live)."""
-        if self._billboard is not None:
+        if not self._live:
+            if self._billboard is None:
+                m = self.scene.model
+                self._billboard = _Target(m, None, _renderer(m, self.params.obs_size))
             return self._billboard, data
         t = self._live_targets.get(self.series)
         if t is None:
