@@ -5,12 +5,18 @@ loop (crop="detector": the wide frame rendered, dlib's detector, the crop of its
 flown scene.
 
     python benchmarks/env_speed.py --hpid ../shared/hpid [--steps 3000] [--detector-steps 200] [--repeats 3]
-        [--moves 300] [--python-flight]
+        [--moves 300] [--python-flight] [--vector-steps 1000]
 
 Each rate is the best of ``--repeats`` runs of the same seeded actions (the least disturbed on a shared CPU);
 the flown rows of an action space take turns, one run each per repeat, so that a load weighs on them alike.
 The live envs first show every series of their pool once, so that the rates are the steady state: a series'
-head is compiled when first shown, which the "first frame of a new series" row times.
+head is compiled when first shown, which the "first frame of a new series" row times. The live heads are drawn
+at the default level of detail (the v1 ids), and in full (``head_detail="full"``, the v0 ids) beside them.
+
+The vector rows run each env in Gymnasium's async vector env (``gym.make_vec(..., vectorization_mode="async")``,
+forked workers, each making its own GL contexts), one env per core of the process' affinity at start, against
+one env on one core, the two taking turns; the load average before them is printed (on a shared machine the
+ratio is what another job leaves of the second core).
 
 The physics-limit row of each action space is what MuJoCo itself allows: the physics steps that each of the
 billboard env's steps took, run bare from the same state with one ``mujoco.mj_step(m, d, nstep)`` call, plus a
@@ -26,6 +32,7 @@ import dataclasses
 import os
 import time
 
+import gymnasium as gym
 import mujoco
 import numpy as np
 import torch
@@ -64,6 +71,29 @@ class EnvRun:
     def __call__(self) -> float:
         self.env.reset(seed=0)
         return rate(self._step, self.actions)
+
+    def close(self):
+        self.env.close()
+
+
+class VectorRun:
+    """``n`` envs of ``env_id`` in Gymnasium's async vector env (forked workers, each free to run on ``cores``);
+    each call is one timed run of the actions from the same seeds (env steps/s, the ``n`` envs together)."""
+
+    def __init__(self, env_id: str, kwargs: dict, actions, n: int, cores: set):
+        parent = os.sched_getaffinity(0)
+        os.sched_setaffinity(0, cores)  # the workers inherit it; the parent only waits on their pipes
+        try:
+            self.env = gym.make_vec(env_id, num_envs=n, vectorization_mode="async", **kwargs)
+        finally:
+            os.sched_setaffinity(0, parent)
+        self.n, self.actions = n, [np.stack([actions[t], actions[-1 - t]][:n]) for t in range(len(actions))]
+        for s in self.env.get_attr("series_pool")[0]:  # compile every head of the pool before the clock runs
+            self.env.reset(options={"series": s})
+
+    def __call__(self) -> float:
+        self.env.reset(seed=0)
+        return self.n * rate(self.env.step, self.actions)
 
     def close(self):
         self.env.close()
@@ -193,6 +223,24 @@ def build_times(faces, repeats: int, series: int = 5) -> tuple[float, float]:
     return build, switch
 
 
+def vector_rows(envs: dict, billboard, live, steps: int, cores: set, repeats: int) -> None:
+    """1 env on one core against ``len(cores)`` envs of Gymnasium's async vector env, taking turns."""
+    if not steps or len(cores) < 2:
+        return
+    ids = {"discrete": "mjfrontal/FrontalShot-v1", "continuous": "mjfrontal/FrontalShotContinuous-v1"}
+    n = len(cores)
+    print(f"\nvector envs: Gymnasium's async vector env (forked workers) of {n} envs on cores {sorted(cores)} "
+          f"against 1 env on one core, {steps} steps per env; load average before "
+          f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
+    print(f"{'env':46s} {'1 env':>13s} {f'{n} async envs':>14s} {'ratio':>8s}")
+    for space, (cls, actions) in envs.items():
+        for what, f in (("billboard", billboard), ("live heads", live)):
+            kwargs = {"faces": f, "backend": "mujoco"}
+            best = best_rates({"1": EnvRun(lambda: cls(**kwargs), actions[:steps]),
+                               "n": VectorRun(ids[space], kwargs, actions[:steps], n, cores)}, repeats)
+            print(f"{space + ', ' + what:46s} {best['1']:13,.1f} {best['n']:14,.1f} {best['n'] / best['1']:7.2f}x")
+
+
 def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--hpid", default=None, help="the HPID folder (default $MJFRONTAL_HPID)")
@@ -202,9 +250,12 @@ def main():
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the best is printed")
     parser.add_argument("--moves", type=int, default=300, help="grid moves of the flight rows")
     parser.add_argument("--python-flight", action="store_true", help="also the flown envs with the Python flight")
+    parser.add_argument("--vector-steps", type=int, default=1000, help="steps per env of the vector env rows "
+                                                                       "(1 env against 2 async envs); 0: none")
     args = parser.parse_args()
     torch.set_num_threads(1)
-    os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})  # one core, as "per core" says
+    cores = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cores)})  # one core, as "per core" says
     faces = load_faces(hpid=args.hpid, progress=False)
     live = load_faces(dataset="synthetic", progress=False)
     billboard = faces if faces.heads is None else dataclasses.replace(faces, heads=None)
@@ -226,6 +277,9 @@ def main():
         runs = {f"{space}, physics limit": PhysicsLimit(lambda: cls(faces=billboard, backend="mujoco"), actions)}
         for what, f in (("billboard", billboard), ("live heads", live)):
             runs[f"{space}, {what} (mujoco)"] = EnvRun(lambda: cls(faces=f, backend="mujoco"), actions)
+            if f is live:  # the v0 ids' live heads: the full mesh
+                runs[f"{space}, live heads (mujoco), full detail (v0)"] = EnvRun(
+                    lambda: cls(faces=f, backend="mujoco", head_detail="full"), actions)
             if args.python_flight:
                 runs[f"{space}, {what} (mujoco), Python flight"] = EnvRun(lambda: cls(faces=f, backend="mujoco"),
                                                                           actions, native=False)
@@ -238,7 +292,8 @@ def main():
     print(f"{'env':46s} {'steps/s/core':>13s} {'vs replay':>10s} {'vs billboard':>13s} {'vs physics':>11s} "
           f"{'vs compiled':>12s} {'vs annotated':>13s}")
     for name, r in rows.items():
-        board = rows.get(name.replace("live heads", "billboard")) if "live heads" in name else None
+        board = (rows.get(name.replace("live heads", "billboard").replace(", full detail (v0)", ""))
+                 if "live heads" in name else None)
         annotated = rows.get(name.replace(", detector", " (mujoco)")) if name.endswith("detector") else None
         limit = rows.get(name.split(",")[0] + ", physics limit") if "(mujoco)" in name else None
         compiled = rows.get(name.replace(", Python flight", "")) if name.endswith("Python flight") else None
@@ -246,6 +301,7 @@ def main():
                  f"{r / compiled:11.2f}x" if compiled else "", f"{r / annotated:12.3f}x" if annotated else ""]
         print(f"{name:46s} {r:13,.1f} {r / base:9.2f}x {cells[0]:>13s} {cells[1]:>11s} {cells[2]:>12s} "
               f"{cells[3]:>13s}")
+    vector_rows(envs, billboard, live, args.vector_steps, cores, k)
     flights = flight_times(billboard, args.moves, k)
     steps = flights["physics steps"]
     print(f"\nflight: {args.moves} grid moves, {steps} physics steps of {1e3 * SimParams().timestep:g} ms, "

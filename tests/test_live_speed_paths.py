@@ -1,9 +1,11 @@
 """The live 3D heads' fast paths render what the one-model scene rendered, pixel for pixel: each series' head
 compiled alone when first shown, the flown model without heads, the face-box centres from the cache."""
 import numpy as np
+import pytest
 
 from mjfrontal.data.synthetic import add_head  # mjfrontal first: it sets MUJOCO_GL before mujoco loads
 from mjfrontal.data.synthetic.mjcf import face_box_centres
+from mjfrontal.data.synthetic.shape import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.studio import BACKGROUND
 from mjfrontal.sim import MujocoBackend, SimParams
 from mjfrontal.sim.scene import TEMPLATE, _add_live_view, _spec
@@ -13,25 +15,25 @@ import mujoco  # noqa: E402
 SERIES = (0, 7, 22)  # three persons: short hair, long hair, glasses among them
 
 
-def _eager_model(heads, params):
-    """All the heads in one model, as the scene was built before (each series shown by hiding the others)."""
+def _eager_model(heads, params, detail):
+    """All the heads in one model, as the scene was built before (each series shown by hiding the others); the
+    camera aims at the full heads' face boxes at every level of detail."""
     spec = _spec(params, TEMPLATE)
-    boxes = []
     for s, h in enumerate(heads):
-        points = add_head(spec.body("head").add_body(name=f"live_{s}"), spec, h, prefix=f"live{s}_", group=1,
-                          neck=False).points
-        boxes.append((points.min(axis=0) + points.max(axis=0)) / 2)
-    _add_live_view(spec, np.mean(boxes, axis=0).tolist(), BACKGROUND)
+        add_head(spec.body("head").add_body(name=f"live_{s}"), spec, h, prefix=f"live{s}_", group=1, neck=False,
+                 detail=HEAD_DETAILS[detail])
+    _add_live_view(spec, np.mean(face_box_centres(heads), axis=0).tolist(), BACKGROUND)
     model = spec.compile()
     bodies = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"live_{s}") for s in range(len(heads))]
     return model, [range(model.body_geomadr[b], model.body_geomadr[b] + model.body_geomnum[b]) for b in bodies]
 
 
-def test_lazily_built_heads_render_as_the_one_model_scene(synthetic_faces, cache_dir):
+@pytest.mark.parametrize("detail", sorted({"full", HEAD_DETAIL}))
+def test_lazily_built_heads_render_as_the_one_model_scene(synthetic_faces, cache_dir, detail):
     heads = [synthetic_faces.heads[s] for s in SERIES]
     grid = synthetic_faces.grid[list(SERIES)]
     params = SimParams()
-    model, geoms = _eager_model(heads, params)
+    model, geoms = _eager_model(heads, params, detail)
     alpha = model.geom_rgba[:, 3].copy()
     data = mujoco.MjData(model)
     eager = mujoco.Renderer(model, 64, 64)
@@ -44,7 +46,7 @@ def test_lazily_built_heads_render_as_the_one_model_scene(synthetic_faces, cache
     cam = mujoco.MjvCamera()
     cam.type, cam.fixedcamid = mujoco.mjtCamera.mjCAMERA_FIXED, 0
     rng = np.random.default_rng(4)
-    with MujocoBackend(grid, params, heads=heads) as backend:
+    with MujocoBackend(grid, params, heads=heads, head_detail=detail) as backend:
         sc = backend.scene
         assert not any(mujoco.mj_id2name(sc.model, mujoco.mjtObj.mjOBJ_GEOM, g).startswith("live")
                        for g in range(sc.model.ngeom))  # the flown model carries no head

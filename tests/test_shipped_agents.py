@@ -23,7 +23,9 @@ SHIPPED = [
     ("sim2real-pose-v1.safetensors", "hpid", "lookup", (6.61, 14.46, 6.51), (9.81, 7.38, 6.45)),
     # continuous agents, in the flown scene (the HPID billboard; the live 3D heads)
     ("ppo-hpid.safetensors", "hpid", "mujoco", (15.15, 3.34, 3.41), (12.23, 8.22, 5.06)),
-    ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.53, 0.75, 2.16), (15.10, 3.62, 2.50)),
+    # (the v1 envs' live heads, at the level of detail HEAD_DETAIL; in full, v0, it flew 16.53 / 0.75 / 2.16 and
+    # 15.10 / 3.62 / 2.50 on the CPU it was measured on)
+    ("ppo-synthetic.safetensors", "synthetic", "mujoco", (16.36, 1.38, 2.23), (15.06, 3.72, 1.70)),
     # trained on the randomised live heads from sim2real-pose-v1's trunk (no real pixel), flown at the real billboard
     ("ppo-sim2real.safetensors", "hpid", "mujoco", (6.12, 18.67, 8.65), (4.71, 20.78, 7.69)),
 ]
@@ -41,8 +43,8 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
     train, test = evaluate(agent, faces=faces, backend=backend, progress=False, reward="reference",
                            continuous=getattr(agent, "continuous", False))
     # the flown scene's continuous poses: a renderer built for another CPU may round a pixel otherwise; the
-    # live 3D heads more so (llvmpipe on an AVX-512 EPYC flies ppo-synthetic to 16.51 / 0.80 / 2.23 and
-    # 15.12 / 3.67 / 2.43, the rows below were measured on another CPU)
+    # live 3D heads more so (their rows were measured by llvmpipe on an AVX-512 EPYC; the full heads' rows,
+    # measured on another CPU, came out 0.02-0.05 apart here)
     tol = 0.0 if backend == "lookup" else 0.05 if data == "hpid" else 0.1
     for result, row in ((train, train_row), (test, test_row)):
         got = (result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan)

@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
 from ..data.grid import PAN_RANGE, TILT_RANGE
-from ..data.synthetic.shape import HEAD_DETAIL, check_head_detail
+from ..data.synthetic.shape import check_head_detail
 from .backends import BACKENDS, Backend, make_backend
 from .crop import AIM_ERROR, CROPS, FALLBACKS, DetectorCrop
 from .motion import HeadMotion, relative_pose
@@ -109,9 +109,10 @@ class FrontalShotBase(gym.Env):
       look at reset from the env's generator (lamps, head colours, wall, camera roll, aim and zoom, and the
       frames' colour response, blur, noise and JPEG; :mod:`mjfrontal.sim.look`), after its start pose, so a seed
       gives the same start with it on or off and the same episode bit for bit; off draws nothing
-    - `head_detail` = `"medium"`: the live procedural heads' level of detail (`HEAD_DETAILS` of
-      `mjfrontal.data.synthetic.shape`, chosen by the 64 x 64 frame's pixel error against `"full"`, the mesh the
-      v0 ids draw; see the benchmarks page); the billboard is the same at every level
+    - `head_detail` = `None`: the live procedural heads' level of detail, a key of `HEAD_DETAILS`
+      (`mjfrontal.data.synthetic.shape`); `None`: the heads' own, by default `HEAD_DETAIL` (`"medium"`, chosen by
+      the 64 x 64 frame's pixel error against `"full"`, the mesh the v0 ids draw; see the benchmarks page). The
+      billboard is the same at every level
 
     A moving subject:
 
@@ -146,7 +147,7 @@ class FrontalShotBase(gym.Env):
                  # what the drone sees: the backend and where its 64 x 64 crop comes from
                  backend: str = "mujoco", crop: str = "annotated", fallback: str = "keep",
                  aim_error: tuple[float, float] = AIM_ERROR, render_mode: str | None = None,
-                 randomize: float = 0.0, head_detail: str = HEAD_DETAIL,
+                 randomize: float = 0.0, head_detail: str | None = None,
                  # a moving subject
                  head_motion: str | None = None, head_speed: float = 5.0,
                  head_limits: tuple[float, float] = (20.0, 45.0)):
@@ -156,7 +157,8 @@ class FrontalShotBase(gym.Env):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
         max_episode_steps = check_integer(max_episode_steps, "max_episode_steps", low=1)
         target = check_target(target)
-        check_head_detail(head_detail)
+        if head_detail is not None:
+            check_head_detail(head_detail)
         self.faces = load_faces(faces, hpid, dataset, cache_dir=cache_dir)
         self.series_pool = self._series_pool(split, series, train_persons)
         self.reward_fn = EpisodeReward(reward)

@@ -62,6 +62,9 @@ class FrontalShotContinuousEnv(FrontalShotBase):
     - v0: commanded rates held for a 0.5 s decision period, continuous poses, Eq. 7 + Eq. 8 with a 1e-4 dead
       band from the first step. The ``crop="detector"`` observation was added later under the same version: it
       is opted into, and the default episodes are unchanged bit for bit.
+    - v1: the live 3D heads drawn at the level of detail ``HEAD_DETAIL`` ("medium": their observations differ
+      from v0's by 0.88 grey levels mean abs; 2.5x faster to draw in software); v0 stays registered and draws
+      them in full (``head_detail="full"``). The billboard's episodes are the same in both.
     """
 
     def __init__(self, rate_max: float = RATE_MAX, decision_period: float = DECISION_PERIOD,

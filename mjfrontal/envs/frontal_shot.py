@@ -71,11 +71,14 @@ class FrontalShotEnv(FrontalShotBase):
     (``target``, ``reward``, ``max_episode_steps``), what the drone sees (``backend``, ``crop``, ``fallback``,
     ``aim_error``, ``render_mode``) and a moving subject (``head_motion``, ``head_speed``, ``head_limits``)::
 
-        env = gymnasium.make("mjfrontal/FrontalShot-v0", dataset="synthetic", crop="detector")
+        env = gymnasium.make("mjfrontal/FrontalShot-v1", dataset="synthetic", crop="detector")
 
     ## Version History
     - v0: the paper's MDP on the flown and the lookup backends. The ``crop="detector"`` observation was added
       later under the same version: it is opted into, and the default episodes are unchanged bit for bit.
+    - v1: the live 3D heads drawn at the level of detail ``HEAD_DETAIL`` ("medium": their observations differ
+      from v0's by 0.88 grey levels mean abs; 2.5x faster to draw in software); v0 stays registered and draws
+      them in full (``head_detail="full"``). The billboard's episodes are the same in both.
     """
 
     def __init__(self, **kwargs):
