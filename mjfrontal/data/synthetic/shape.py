@@ -28,7 +28,7 @@ FOCUS_AXIS = (1.0, 0.0, -0.35)  # the direction of the nose tip, where the mesh 
 class Detail:
     """A level of detail of the live heads: the skull's sphere (None: the icosphere of SUBDIVISIONS, else a
     geodesic sphere of this many divisions per icosahedron edge, 20 n^2 faces) and the slices and stacks of
-    MuJoCo's primitives (the eyes, the ears' lobes; None: MuJoCo's default tessellation)."""
+    MuJoCo's primitives (eyeballs, irises, pupils, ears, lenses; None: MuJoCo's default tessellation)."""
 
     frequency: int | None
     primitives: tuple[int, int] | None
