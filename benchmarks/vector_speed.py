@@ -26,7 +26,7 @@ def main():
     parser.add_argument("--steps", type=int, default=2000, help="env steps in all, per measurement")
     args = parser.parse_args()
     print(f"{'env':32s} {'workers':>7s} {'steps/s':>9s} {'vs 1 worker':>12s}")
-    for env_id in ("mjfrontal/FrontalShot-v0", "mjfrontal/FrontalShotContinuous-v0"):
+    for env_id in ("mjfrontal/FrontalShot-v1", "mjfrontal/FrontalShotContinuous-v1"):
         base = None
         for n in (1, 2, 4):
             venv = SubprocVecEnv([make(env_id, args.hpid, args.cache_dir)] * n, start_method="spawn")

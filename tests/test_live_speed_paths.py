@@ -5,7 +5,7 @@ import pytest
 
 from mjfrontal.data.synthetic import add_head  # mjfrontal first: it sets MUJOCO_GL before mujoco loads
 from mjfrontal.data.synthetic.mjcf import face_box_centres
-from mjfrontal.data.synthetic.shape import HEAD_DETAIL, HEAD_DETAILS
+from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.studio import BACKGROUND
 from mjfrontal.sim import MujocoBackend, SimParams
 from mjfrontal.sim.scene import TEMPLATE, _add_live_view, _spec

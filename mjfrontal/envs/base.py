@@ -12,7 +12,7 @@ from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
 from ..data.grid import PAN_RANGE, TILT_RANGE
-from ..data.synthetic.shape import check_head_detail
+from ..data.heads import check_head_detail
 from .backends import BACKENDS, Backend, make_backend
 from .crop import AIM_ERROR, CROPS, FALLBACKS, DetectorCrop
 from .motion import HeadMotion, relative_pose
@@ -110,7 +110,7 @@ class FrontalShotBase(gym.Env):
       frames' colour response, blur, noise and JPEG; :mod:`mjfrontal.sim.look`), after its start pose, so a seed
       gives the same start with it on or off and the same episode bit for bit; off draws nothing
     - `head_detail` = `None`: the live procedural heads' level of detail, a key of `HEAD_DETAILS`
-      (`mjfrontal.data.synthetic.shape`); `None`: the heads' own, by default `HEAD_DETAIL` (`"medium"`, chosen by
+      (`mjfrontal.data.heads`); `None`: the heads' own, by default `HEAD_DETAIL` (`"medium"`, chosen by
       the 64 x 64 frame's pixel error against `"full"`, the mesh the v0 ids draw; see the benchmarks page). The
       billboard is the same at every level
 

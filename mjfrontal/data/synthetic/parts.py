@@ -8,10 +8,10 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
+from ..heads import HEAD_DETAILS, Detail
 from .head import HeadParams
-from .shape import (HEAD_DETAILS, Detail, Geometry, Material, Mesh, Primitive, Skull, Surface, _gauss,
-                    _quat_from_matrix, _rot, eye_centre, face_point, shell, skull_surface, smoothstep, sphere,
-                    vertex_normals)
+from .shape import (Geometry, Material, Mesh, Primitive, Skull, Surface, _gauss, _quat_from_matrix, _rot,
+                    eye_centre, face_point, shell, skull_surface, smoothstep, sphere, vertex_normals)
 
 
 def build(p: HeadParams, detail: Detail = HEAD_DETAILS["full"]) -> Geometry:

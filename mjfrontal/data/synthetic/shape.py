@@ -17,34 +17,12 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 
+from ..heads import HEAD_DETAILS, Detail
 from .head import HeadParams
 
 SUBDIVISIONS = 5
 FOCUS = 0.62  # how strongly icosphere vertices are pulled towards the face (0: uniform)
 FOCUS_AXIS = (1.0, 0.0, -0.35)  # the direction of the nose tip, where the mesh is finest
-
-
-@dataclass(frozen=True)
-class Detail:
-    """A level of detail of the live heads: the skull's sphere (None: the icosphere of SUBDIVISIONS, else a
-    geodesic sphere of this many divisions per icosahedron edge, 20 n^2 faces) and the slices and stacks of
-    MuJoCo's primitives (eyeballs, irises, pupils, ears, lenses; None: MuJoCo's default tessellation)."""
-
-    frequency: int | None
-    primitives: tuple[int, int] | None
-
-
-# Chosen by the rule in docs/benchmarks.md (the pixel error of the 64 x 64 observation against "full").
-HEAD_DETAILS = {"full": Detail(None, None), "high": Detail(28, (12, 6)), "medium": Detail(24, (12, 6)),
-                "low": Detail(20, (12, 6)), "lowest": Detail(16, (12, 6))}
-HEAD_DETAIL = "medium"  # the envs' default (their v1 ids); v0 draws "full"
-
-
-def check_head_detail(detail) -> Detail:
-    """The Detail named ``detail`` (a key of HEAD_DETAILS), else a ValueError naming the choices."""
-    if not isinstance(detail, str) or detail not in HEAD_DETAILS:
-        raise ValueError(f"head_detail must be one of {tuple(HEAD_DETAILS)}, got {detail!r}")
-    return HEAD_DETAILS[detail]
 
 
 @dataclass(frozen=True)
