@@ -23,7 +23,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 
 from mjfrontal.agents.pose import load_pose_net, predict  # noqa: E402
 from mjfrontal.data import PANS, TILTS, load_hpid  # noqa: E402
-from mjfrontal.data.randomize import randomize_crops  # noqa: E402
+from mjfrontal.data.kornia_sessions import kornia_crops  # noqa: E402
 from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY  # noqa: E402
 from mjfrontal.data.synthetic.dataset import load_synthetic  # noqa: E402
 
@@ -50,7 +50,7 @@ def crops_figure(real, out: str) -> None:
             _row(pick(plain), "procedural\n(as shipped)"),
             _row(pick(geometry), "calibrated\ngeometry"),
             _row(pick(studio), "+ randomised studio\nand textures"),
-            _row(list(randomize_crops(np.stack(pick(studio)), seed=1)), "+ kornia\nrandomisation")]
+            _row(list(kornia_crops(np.stack(pick(studio)), seed=1)), "+ kornia\nrandomisation")]
     header = np.full((26, rows[0].shape[1], 3), 255, np.uint8)
     for i, (t, p) in enumerate(POSES):
         cv2.putText(header, f"{t:+d},{p:+d}", (LABEL_W + 96 * i + 14, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45,

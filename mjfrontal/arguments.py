@@ -1,6 +1,6 @@
 """argparse types and actions shared by the command lines (``mjfrontal`` and the training scripts): a bad number
-is refused where it is parsed, the message naming the flag. Below the CLI layer so that training/cli.py can use them
-(it sits at the envs' level: TargetAction checks with the envs' check_target)."""
+is refused where it is parsed, the message naming the flag. At the data layer, so that every layer above can use them
+(TargetAction checks with the pose grid's check_target)."""
 from __future__ import annotations
 
 import argparse
@@ -11,7 +11,7 @@ import sys
 import threading
 from collections.abc import Callable
 
-from .envs.base import check_target
+from .data.grid import check_target
 from .fields import SEED_MAX
 
 
@@ -42,7 +42,7 @@ def non_negative(text: str) -> float:
 
 
 class TargetAction(argparse.Action):
-    """``--target``/``--shot TILT PAN``: checked by :func:`~mjfrontal.envs.base.check_target` (finite, tilt
+    """``--target``/``--shot TILT PAN``: checked by :func:`~mjfrontal.data.grid.check_target` (finite, tilt
     and pan within the pose grid's ranges), stored as a (tilt, pan) tuple."""
 
     def __call__(self, parser, namespace, values, option_string=None):

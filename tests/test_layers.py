@@ -17,7 +17,7 @@ PACKAGE = Path(mjfrontal.__file__).parent
 RANK = {"base": 0, "data": 1, "sim": 2, "accel": 2, "envs": 3, "agents": 4, "training": 5, "evaluation": 5, "deploy": 5,
         "cli": 6}
 TOP_MODULES = {"extras": "base", "fields": "base", "files": "base",  # small helpers every layer may use
-               "arguments": "envs",  # argparse types of the command lines: TargetAction checks with envs.base
+               "arguments": "data",  # argparse types of the command lines: TargetAction checks with data.grid
                "cli": "cli", "__init__": "cli"}  # the package root imports the envs (it registers their ids)
 
 # Upward imports still there, each with its reason. Only ever shrink this: any other upward import fails.
@@ -89,7 +89,7 @@ def upward_imports():
 def test_resolves_relative_imports():
     path = PACKAGE / "agents" / "policies.py"
     targets = {t for _, t in imported_modules(path)}
-    assert "mjfrontal.envs.base" in targets and "mjfrontal.agents.network" in targets
+    assert "mjfrontal.envs.frontal_shot" in targets and "mjfrontal.agents.network" in targets
     assert layer_of("mjfrontal.accel.kernels.build") == "accel" and layer_of("mjfrontal") == "cli"
 
 

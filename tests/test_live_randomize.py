@@ -1,5 +1,6 @@
-"""Domain randomisation of the live heads' render (the envs' ``randomize``, mjfrontal.sim.look), on the procedural
-heads: deterministic per seed, different across seeds, off by default, and a valid Gymnasium env."""
+"""Domain randomisation of the live heads' render (the envs' ``look_strength``, train_continuous.py's
+``--randomize``; mjfrontal.sim.look), on the procedural heads: deterministic per seed, different across seeds, off
+by default, and a valid Gymnasium env."""
 import os
 import subprocess
 import sys
@@ -29,14 +30,14 @@ def _episode(env, seed, options=START):
 
 
 def test_same_seed_same_episode(synthetic_faces):
-    with _env(synthetic_faces, randomize=1.0) as a, _env(synthetic_faces, randomize=1.0) as b:
+    with _env(synthetic_faces, look_strength=1.0) as a, _env(synthetic_faces, look_strength=1.0) as b:
         first, second = _episode(a, 7), _episode(b, 7)
         assert np.array_equal(first, second)
         assert np.array_equal(_episode(a, 7), first)  # and again in the same env, after other looks
 
 
 def test_seeds_differ_and_the_start_is_the_plain_ones(synthetic_faces):
-    with _env(synthetic_faces, randomize=1.0) as env, _env(synthetic_faces) as plain:
+    with _env(synthetic_faces, look_strength=1.0) as env, _env(synthetic_faces) as plain:
         one, other = _episode(env, 7), _episode(env, 8)
         assert not np.array_equal(one[0], other[0])  # the same start pose, another look
         # the look is drawn after the start: a seed starts where the plain env starts
@@ -48,9 +49,9 @@ def test_seeds_differ_and_the_start_is_the_plain_ones(synthetic_faces):
 
 
 def test_off_by_default(synthetic_faces):
-    with _env(synthetic_faces) as default, _env(synthetic_faces, randomize=0.0) as zero, \
-            _env(synthetic_faces, randomize=False) as false, _env(synthetic_faces, randomize=0.5) as half:
-        assert default.randomize == 0.0 and half.randomize == 0.5
+    with _env(synthetic_faces) as default, _env(synthetic_faces, look_strength=0.0) as zero, \
+            _env(synthetic_faces, look_strength=False) as false, _env(synthetic_faces, look_strength=0.5) as half:
+        assert default.look_strength == 0.0 and half.look_strength == 0.5
         plain = _episode(default, 3)
         assert np.array_equal(_episode(zero, 3), plain) and np.array_equal(_episode(false, 3), plain)
         # a look taken off again restores the plain head colours, wall and lamps bit for bit
@@ -63,21 +64,21 @@ def test_off_by_default(synthetic_faces):
 
 
 def test_check_env(synthetic_faces):
-    with _env(synthetic_faces, randomize=1.0, max_episode_steps=5) as env:
+    with _env(synthetic_faces, look_strength=1.0, max_episode_steps=5) as env:
         check_env(env, skip_render_check=True)
 
 
 def test_checked(synthetic_faces, billboard_faces):
-    with pytest.raises(ValueError, match=r"randomize must be in \[0, 1\], got 1.5"):
-        _env(synthetic_faces, randomize=1.5)
-    with pytest.raises(TypeError, match="randomize must be a real number, got 'yes'"):
-        _env(synthetic_faces, randomize="yes")
+    with pytest.raises(ValueError, match=r"look_strength must be in \[0, 1\], got 1.5"):
+        _env(synthetic_faces, look_strength=1.5)
+    with pytest.raises(TypeError, match="look_strength must be a real number, got 'yes'"):
+        _env(synthetic_faces, look_strength="yes")
     with pytest.raises(ValueError, match="needs backend='mujoco', a FaceSet with heads.*backend='lookup'"):
-        FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup", randomize=1.0)
+        FrontalShotContinuousEnv(faces=synthetic_faces, backend="lookup", look_strength=1.0)
     with pytest.raises(ValueError, match="a FaceSet with heads.*no heads"):
-        _env(billboard_faces, randomize=1.0)
-    with pytest.raises(ValueError, match=r"randomize=1.5 \(expected a finite number in \[0, 1\]\)"):
-        PPOConfig(randomize=1.5)
+        _env(billboard_faces, look_strength=1.0)
+    with pytest.raises(ValueError, match=r"look_strength=1.5 \(expected a finite number in \[0, 1\]\)"):
+        PPOConfig(look_strength=1.5)
 
 
 def _train(*args):
@@ -90,7 +91,7 @@ def _train(*args):
 def test_training_script_refuses_before_writing(tmp_path, synthetic_faces, cache_dir):
     out = tmp_path / "run"
     bad = _train("--randomize", "1.5", "--out", str(out))
-    assert bad.returncode == 2 and "train_continuous.py: error: invalid PPO config: randomize=1.5 (expected a " \
+    assert bad.returncode == 2 and "train_continuous.py: error: invalid PPO config: look_strength=1.5 (expected a " \
                                    "finite number in [0, 1])" in bad.stderr
     lookup = _train("--randomize", "1", "--backend", "lookup", "--dataset", "synthetic", "--cache-dir",
                     str(cache_dir), "--out", str(out))

@@ -3,7 +3,7 @@ image-space randomisation of a FaceSet, each deterministic per seed."""
 import numpy as np
 import pytest
 
-from mjfrontal.data.randomize import randomize_crops, randomized_faces
+from mjfrontal.data.kornia_sessions import kornia_crops, kornia_sessions
 from mjfrontal.data.synthetic import Studio, series_variant, subject
 from mjfrontal.data.synthetic.capture import Capture
 
@@ -55,7 +55,7 @@ def test_box_scale_scales_the_face_box_about_its_centre():
 
 
 def test_randomised_sessions_repeat_per_seed_and_differ_across_seeds():
-    cap = Capture(randomize=True)
+    cap = Capture(random_studio=True)
     with Studio(HEAD, capture=cap, session_seed=[0, 1, 1]) as a, \
             Studio(HEAD, capture=cap, session_seed=[0, 1, 1]) as b, \
             Studio(HEAD, capture=cap, session_seed=[0, 1, 2]) as c, Studio(HEAD) as plain:
@@ -71,29 +71,29 @@ def test_randomised_sessions_repeat_per_seed_and_differ_across_seeds():
 
 def test_a_randomised_capture_needs_a_session_seed():
     with pytest.raises(ValueError, match="session_seed"):
-        Studio(HEAD, capture=Capture(randomize=True))
+        Studio(HEAD, capture=Capture(random_studio=True))
     with pytest.raises(ValueError, match="tilt_gain"):
         Capture(tilt_gain=0.0)
 
 
 def test_image_randomisation_is_deterministic_per_seed(synthetic_faces):
     crops = np.asarray(synthetic_faces.crops[:2, :20])
-    a, b, c = randomize_crops(crops, seed=3), randomize_crops(crops, seed=3), randomize_crops(crops, seed=4)
+    a, b, c = kornia_crops(crops, seed=3), kornia_crops(crops, seed=3), kornia_crops(crops, seed=4)
     assert a.shape == crops.shape and a.dtype == np.uint8
     assert np.array_equal(a, b)
     assert not np.array_equal(a, c)
     assert np.abs(a.astype(int) - crops).mean() > 3.0
 
 
-def test_randomized_faces_orders_copies_after_the_originals(synthetic_faces):
-    faces = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
+def test_kornia_sessions_orders_copies_after_the_originals(synthetic_faces):
+    faces = kornia_sessions(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
     assert faces.n_series == 6
     assert np.array_equal(faces.crops[0], synthetic_faces.crops[0])
     assert np.array_equal(faces.crops[1], synthetic_faces.crops[5])
-    again = randomized_faces(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
+    again = kornia_sessions(synthetic_faces, (0, 5), sessions=2, seed=1, progress=False)
     assert np.array_equal(faces.crops, again.crops)
     with pytest.raises(ValueError, match="sessions"):
-        randomized_faces(synthetic_faces, (0,), sessions=0)
+        kornia_sessions(synthetic_faces, (0,), sessions=0)
 
 
 def test_box_shift_moves_the_box_centre_with_the_pan():
@@ -150,4 +150,4 @@ def test_the_main_jobs_set_is_the_documented_recipe():
     assert (recipe.seeds, recipe.sessions, recipe.held_out, recipe.held_out_sessions) == ((0, 1, 2), 8, 2, 2)
     assert SIM2REAL_GEOMETRY == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
     assert recipe.capture == SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09,
-                                                         randomize=True, texture=1.0)
+                                                         random_studio=True, texture=1.0)

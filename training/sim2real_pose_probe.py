@@ -21,7 +21,7 @@ import torch
 from mjfrontal.agents.pose import PoseConfig, pose_errors, predict, save_pose_net, train_pose_regressor
 from mjfrontal.cli import count
 from mjfrontal.data import FaceSet, load_hpid
-from mjfrontal.data.randomize import randomized_faces
+from mjfrontal.data.kornia_sessions import kornia_sessions
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.data.synthetic.dataset import load_synthetic
 
@@ -66,7 +66,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
     capture = Capture(tilt_gain=args.tilt_gain, pan_gain=args.pan_gain, box_scale=args.box_scale,
-                      randomize=args.studio_randomize, brow_gain=args.brow_gain, nose_gain=args.nose_gain,
+                      random_studio=args.studio_randomize, brow_gain=args.brow_gain, nose_gain=args.nose_gain,
                       box_shift=args.box_shift, box_raise=args.box_raise, texture=args.texture,
                       tilt_curve=tuple(args.tilt_curve), head_pitch=args.head_pitch)
     started = time.perf_counter()
@@ -76,7 +76,7 @@ def main(argv=None) -> int:
     held_out = tuple(range(synthetic.n_series - 4, synthetic.n_series))
     train = tuple(range(synthetic.n_series - 4))
     if args.sessions:
-        fit = randomized_faces(synthetic, train, args.sessions, args.strength)
+        fit = kornia_sessions(synthetic, train, args.sessions, args.strength)
         fit_series = tuple(range(fit.n_series))
     else:
         fit, fit_series = synthetic, train

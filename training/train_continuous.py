@@ -41,7 +41,7 @@ def main(argv=None) -> int:
     overrides = {k: v for k, v in {"total_steps": args.total_steps, "eval_every": args.eval_every,
                                    "eval_episodes": args.eval_episodes, "backend": args.backend,
                                    "head_motion": args.head_motion, "head_speed": args.head_speed,
-                                   "randomize": args.randomize, "init_from": args.init_from,
+                                   "look_strength": args.randomize, "init_from": args.init_from,
                                    "seed": args.seed}.items() if v is not None}
     try:
         config = PPO_PRESETS[args.preset].replace(**overrides)

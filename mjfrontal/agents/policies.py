@@ -8,7 +8,7 @@ import numpy as np
 import torch
 
 from ..data import PANS, TILTS
-from ..envs.base import check_target
+from ..data.grid import check_target
 from ..envs.frontal_shot import ACTIONS
 from ..envs.motion import relative_pose
 from ..envs.reward import frontal_error

@@ -11,7 +11,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS, FaceSet
-from ..envs.base import check_target
+from ..data.grid import check_target
 from ..fields import AT_LEAST_1, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .network import TableINet
 from .weights import load_table_i, save_table_i

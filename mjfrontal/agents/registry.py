@@ -9,7 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from pathlib import Path
 
-from ..envs.base import check_target
+from ..data.grid import check_target
 from . import pose, qnet, rates
 from .policies import Agent, OracleAgent, StayAgent, keras_agent
 from .weights import read_metadata
@@ -50,7 +50,7 @@ def make_agent(spec: str, target: tuple[float, float] = (0.0, 0.0)) -> Agent:
     training/train_pose_regressor.py or a continuous-control agent from training/train_continuous.py; its
     metadata says which; the last one has ``continuous = True``), or an exported ``.onnx`` Q-network (once
     ``mjfrontal.deploy`` is imported: the CLI does).
-    ``target`` is checked whatever the agent (see :func:`~mjfrontal.envs.base.check_target`)."""
+    ``target`` is checked whatever the agent (see :func:`~mjfrontal.data.grid.check_target`)."""
     target = check_target(target)
     if spec == "stay":
         return StayAgent()

@@ -10,12 +10,28 @@ import bisect
 import math
 import numbers
 
+from ..fields import check_real
+
 TILTS: tuple[int, ...] = (-60, -30, -15, 0, 15, 30, 60)
 PANS: tuple[int, ...] = tuple(range(-90, 91, 15))
 TILT_INDEX: dict[int, int] = {t: i for i, t in enumerate(TILTS)}
 PAN_INDEX: dict[int, int] = {p: i for i, p in enumerate(PANS)}
 TILT_RANGE = (float(TILTS[0]), float(TILTS[-1]))  # the continuous poses of the MDP's part of the sphere
 PAN_RANGE = (float(PANS[0]), float(PANS[-1]))
+
+
+def check_target(target, what: str = "target") -> tuple[float, float]:
+    """A shot's (tilt, pan) in degrees, checked: two finite numbers on the pose grid's part of the sphere
+    (tilt in TILT_RANGE, pan in PAN_RANGE); no drone pose reaches one outside."""
+    try:
+        if isinstance(target, (str, bytes)):
+            raise TypeError
+        tilt, pan = target
+    except (TypeError, ValueError):
+        raise TypeError(f"{what or 'target'} must be (tilt, pan) in degrees, got {target!r}") from None
+    prefix = f"{what} " if what else ""
+    return check_real(tilt, f"{prefix}tilt", TILT_RANGE), check_real(pan, f"{prefix}pan", PAN_RANGE)
+
 
 # A pose this close (degrees) to the midpoint of two neighbouring grid values is ON the cell boundary. MuJoCo's
 # measured pose misses an exact boundary by a few ulps (7.5 comes back as 7.499999999999999): without the

@@ -3,7 +3,7 @@
 ``sim2real_faces(recipe)`` is what an agent meant for real faces trains on with no real image: the persons of
 several procedural exports photographed with ``recipe.capture`` (see the README's Sim-to-real section for what
 was calibrated and on what), each training series followed by ``recipe.sessions`` kornia-randomised copies
-(:mod:`mjfrontal.data.randomize`). The last ``held_out`` persons of every export are kept apart as the set's
+(:mod:`mjfrontal.data.kornia_sessions`). The last ``held_out`` persons of every export are kept apart as the set's
 test split, each series followed by ``held_out_sessions`` randomised copies of its own (other draws than the
 training copies'): that is where a run selects its checkpoint, so no real pixel enters training or model
 selection, and a checkpoint is chosen for persons and looks it has not seen.
@@ -16,7 +16,7 @@ import numpy as np
 
 from .faceset import FaceSet
 from .grid import SERIES_PER_PERSON
-from .randomize import randomized_faces
+from .kornia_sessions import kornia_sessions
 from .synthetic.capture import Capture
 from .synthetic.dataset import PERSONS, load_synthetic
 
@@ -27,7 +27,7 @@ from .synthetic.dataset import PERSONS, load_synthetic
 # box_raise=0.06, box_scale=0.95) was not adopted by its rule: docs/sim2real-recipe.md.
 SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
 RULE_24_1_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=14.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
-SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, randomize=True, texture=1.0)
+SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, random_studio=True, texture=1.0)
 
 
 @dataclass(frozen=True)
@@ -64,11 +64,11 @@ def sim2real_faces(recipe: Sim2RealRecipe = Sim2RealRecipe(), cache_dir=None, wo
     held_out = np.concatenate([np.asarray(e.crops[cut:]) for e in exports])
     pooled = FaceSet(crops=train, views=train, source=" + ".join(e.source for e in exports))
     if recipe.sessions:
-        pooled = randomized_faces(pooled, tuple(range(pooled.n_series)), recipe.sessions, recipe.strength,
+        pooled = kornia_sessions(pooled, tuple(range(pooled.n_series)), recipe.sessions, recipe.strength,
                                   progress=progress)
     if recipe.held_out_sessions:  # seed 1: other draws than the training copies' (seed 0)
         held = FaceSet(crops=held_out, views=held_out, source="held out")
-        held_out = randomized_faces(held, tuple(range(held.n_series)), recipe.held_out_sessions, recipe.strength,
+        held_out = kornia_sessions(held, tuple(range(held.n_series)), recipe.held_out_sessions, recipe.strength,
                                     seed=1, progress=progress).crops
     crops = np.concatenate([pooled.crops, held_out])
     return FaceSet(crops=crops, views=crops, train_persons=pooled.n_series // SERIES_PER_PERSON,

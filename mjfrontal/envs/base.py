@@ -1,8 +1,6 @@
 """The base env: owns the face data, the observation backend, the episode's series and its reward."""
 from __future__ import annotations
 
-import math
-import numbers
 import os
 
 import cv2
@@ -11,58 +9,14 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
-from ..data.grid import PAN_RANGE, TILT_RANGE
+from ..data.grid import check_target
+from ..fields import check_integer, check_real, check_strength
 from .backends import BACKENDS, Backend, make_backend
 from .crop import AIM_ERROR, CROPS, FALLBACKS, DetectorCrop
 from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error
 
 SPLITS = ("train", "test", "all")
-
-
-def _scalar(value):
-    """A 0-d numpy array as its scalar (SB3's ``predict`` returns a discrete action as one)."""
-    return value[()] if isinstance(value, np.ndarray) and value.shape == () else value
-
-
-def check_integer(value, what: str, low: int | None = None, high: int | None = None) -> int:
-    """``value`` as an int: a Python or numpy integer (or a 0-d integer array), within [low, high] where given.
-    Not a bool (Python's bool subclasses int by accident of history: True is no index), not a float (2.7 is
-    no series, and 2.0 as an index hides a bug upstream): TypeError. Out of range: ValueError."""
-    value = _scalar(value)
-    expected = "an integer" + (f" in [{low}, {high}]" if high is not None else f" >= {low}" if low is not None else "")
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{what} must be {expected}, got {value!r} ({type(value).__name__})")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise ValueError(f"{what} must be {expected}, got {value!r}")
-    return int(value)
-
-
-def check_real(value, what: str, bounds: tuple[float, float] | None = None) -> float:
-    """``value`` as a finite float (a Python or numpy int or float, not a bool or a string), within
-    ``bounds`` (inclusive) when given."""
-    value = _scalar(value)
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{what} must be a real number, got {value!r} ({type(value).__name__})")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValueError(f"{what} must be finite, got {value!r}")
-    if bounds is not None and not bounds[0] <= x <= bounds[1]:
-        raise ValueError(f"{what} must be in [{bounds[0]:g}, {bounds[1]:g}], got {value!r}")
-    return x
-
-
-def check_target(target, what: str = "target") -> tuple[float, float]:
-    """A shot's (tilt, pan) in degrees, checked: two finite numbers on the pose grid's part of the sphere
-    (tilt in TILT_RANGE, pan in PAN_RANGE of :mod:`mjfrontal.data.grid`); no drone pose reaches one outside."""
-    try:
-        if isinstance(target, (str, bytes)):
-            raise TypeError
-        tilt, pan = target
-    except (TypeError, ValueError):
-        raise TypeError(f"{what or 'target'} must be (tilt, pan) in degrees, got {target!r}") from None
-    prefix = f"{what} " if what else ""
-    return check_real(tilt, f"{prefix}tilt", TILT_RANGE), check_real(pan, f"{prefix}pan", PAN_RANGE)
 
 
 class FrontalShotBase(gym.Env):
@@ -103,7 +57,7 @@ class FrontalShotBase(gym.Env):
       bias, per-frame jitter) standard deviations in degrees, each in [0, 30]
     - `render_mode` = `None`: `None` or `"rgb_array"` (the drone camera beside a third-person view, pose and action
       written on it)
-    - `randomize` = `0`: domain randomisation of the live 3D heads' render (mujoco backend, a FaceSet with
+    - `look_strength` = `0`: domain randomisation of the live 3D heads' render (mujoco backend, a FaceSet with
       `heads`, the annotated crop), a strength in [0, 1] (`True` is 1, `False` 0, off): each episode draws its
       look at reset from the env's generator (lamps, head colours, wall, camera roll, aim and zoom, and the
       frames' colour response, blur, noise and JPEG; :mod:`mjfrontal.sim.look`), after its start pose, so a seed
@@ -142,7 +96,7 @@ class FrontalShotBase(gym.Env):
                  # what the drone sees: the backend and where its 64 x 64 crop comes from
                  backend: str = "mujoco", crop: str = "annotated", fallback: str = "keep",
                  aim_error: tuple[float, float] = AIM_ERROR, render_mode: str | None = None,
-                 randomize: float = 0.0,
+                 look_strength: float = 0.0,
                  # a moving subject
                  head_motion: str | None = None, head_speed: float = 5.0,
                  head_limits: tuple[float, float] = (20.0, 45.0)):
@@ -162,7 +116,7 @@ class FrontalShotBase(gym.Env):
         self.motion = None if head_motion is None else HeadMotion(head_motion, head_speed, *head_limits)
         self.backend: Backend = make_backend(backend, self.faces)
         self.crop_mode, self.crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
-        self.randomize = check_randomize(randomize, backend, self.faces, crop)
+        self.look_strength = check_look_strength(look_strength, backend, self.faces, crop)
         self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
         self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
         self.drone_tilt, self.drone_pan, self.head_tilt, self.head_pan = 0.0, 0.0, 0.0, 0.0
@@ -210,10 +164,10 @@ class FrontalShotBase(gym.Env):
         if not 0 <= series < self.faces.n_series:
             raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")
         self.series, self.steps, self.last_action = int(series), 0, "none"
-        if self.randomize:
+        if self.look_strength:
             from ..sim.look import draw_look  # the mujoco backend's own: imports MuJoCo only when asked for
 
-            self.backend.set_look(draw_look(self.np_random, self.randomize))
+            self.backend.set_look(draw_look(self.np_random, self.look_strength))
         self.backend.reset(self.series, float(tilt), float(pan))
         self.head_tilt, self.head_pan = (0.0, 0.0) if self.motion is None else self.motion.reset(self.np_random)
         self.backend.set_head(self.head_tilt, self.head_pan)
@@ -261,14 +215,15 @@ class FrontalShotBase(gym.Env):
         self.backend.close()
 
 
-def check_randomize(randomize, backend_name: str, faces: FaceSet, crop: str = "annotated") -> float:
-    """The checked randomisation strength: 0 (off) or in (0, 1], only where the live heads are rendered."""
-    strength = float(randomize) if isinstance(randomize, (bool, np.bool_)) else check_real(
-        randomize, "randomize", (0.0, 1.0))
+def check_look_strength(look_strength, backend_name: str, faces: FaceSet, crop: str = "annotated") -> float:
+    """The checked strength of the per-episode look: 0 (off) or in (0, 1], only where the live heads are
+    rendered."""
+    strength = check_strength(look_strength, "look_strength")
     if strength and (backend_name != "mujoco" or faces.heads is None or crop != "annotated"):
-        raise ValueError(f"randomize={randomize!r} randomises the live 3D heads' render: it needs backend='mujoco', "
-                         f"a FaceSet with heads (dataset='synthetic') and crop='annotated'; got backend="
-                         f"{backend_name!r}, {'heads' if faces.heads is not None else 'no heads'}, crop={crop!r}")
+        raise ValueError(f"look_strength={look_strength!r} randomises the live 3D heads' render: it needs "
+                         f"backend='mujoco', a FaceSet with heads (dataset='synthetic') and crop='annotated'; got "
+                         f"backend={backend_name!r}, {'heads' if faces.heads is not None else 'no heads'}, "
+                         f"crop={crop!r}")
     return strength
 
 

@@ -7,7 +7,8 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data.grid import PAN_RANGE, TILT_RANGE
-from .base import FrontalShotBase, check_real
+from ..fields import check_real
+from .base import FrontalShotBase
 
 # deg/s at |action| = 1: the action's full scale. Not SimParams.rate_limit (60 deg/s): that is the flight's own
 # clip on any commanded rate, above this scale so that a full action flies as commanded on both backends.

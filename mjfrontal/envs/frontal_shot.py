@@ -6,7 +6,8 @@ from gymnasium import spaces
 
 from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..data import PANS, TILTS
-from .base import FrontalShotBase, check_integer, check_real
+from ..fields import check_integer, check_real
+from .base import FrontalShotBase
 
 # The authors' action order, so their weights run unchanged: (name, tilt index step, pan index step).
 ACTIONS = (("stay", 0, 0), ("up", -1, 0), ("down", 1, 0), ("left", 0, -1), ("right", 0, 1))

@@ -15,7 +15,7 @@ import torch
 from .. import accel
 from ..agents.fast_dqn import FREEZE
 from ..envs.backends import BACKENDS
-from ..envs.base import check_target
+from ..data.grid import check_target
 from ..envs.reward import VARIANTS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 

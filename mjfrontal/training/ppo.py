@@ -34,7 +34,7 @@ from ..agents.network import standalone_net
 from ..agents.rates import RateAgent, save_rate_net
 from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
-from ..envs.base import check_randomize
+from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
@@ -52,7 +52,7 @@ PPO_NUMBER_RULES = {
                      "eval_every", "eval_episodes", "eval_steps", "torch_threads"), AT_LEAST_1),
     **dict.fromkeys(("learning_rate", "clip_range", "max_grad_norm"), POSITIVE),
     **dict.fromkeys(("vf_coef", "head_speed"), NON_NEGATIVE),
-    "gamma": DISCOUNT, "gae_lambda": UNIT, "randomize": UNIT, "seed": SEED, "eval_seed": SEED,
+    "gamma": DISCOUNT, "gae_lambda": UNIT, "look_strength": UNIT, "seed": SEED, "eval_seed": SEED,
 }
 
 
@@ -77,9 +77,9 @@ class PPOConfig:
     reward: str = "paper"
     head_motion: str | None = None  # train on a moving subject (see the env's head_motion)
     head_speed: float = 5.0
-    # Domain randomisation of the live heads' render in the training envs (the env's randomize: a strength in
+    # Domain randomisation of the live heads' render in the training envs (the env's look_strength: a strength in
     # [0, 1], 0 off); the evaluations see the plain render
-    randomize: float = 0.0
+    look_strength: float = 0.0
     # Start the trunk (convolutions and the 128-64 dense layers) from another Table I network we trained
     # (a DQN, a pose regressor or a continuous agent .safetensors); None: from scratch
     init_from: str | None = None
@@ -117,7 +117,7 @@ def make_vec_env(config: PPOConfig, faces) -> VecTransposeImage:
         return lambda: Monitor(FrontalShotContinuousEnv(
             faces=faces, split="train", backend=config.backend, reward=config.reward,
             max_episode_steps=config.max_episode_steps, head_motion=config.head_motion,
-            head_speed=config.head_speed, randomize=config.randomize))
+            head_speed=config.head_speed, look_strength=config.look_strength))
 
     return VecTransposeImage(DummyVecEnv([make(i) for i in range(config.n_envs)]))
 
@@ -207,7 +207,7 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         raise FileExistsError(f"{out} already holds a run: choose another folder")
     if config.init_from:
         trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
-    check_randomize(config.randomize, config.backend, faces)  # and so does randomisation without live heads
+    check_look_strength(config.look_strength, config.backend, faces)  # and so does randomisation without live heads
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     started = time.perf_counter()

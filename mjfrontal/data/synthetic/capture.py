@@ -5,7 +5,7 @@ at elevation -tilt and azimuth pan, and the face box wraps the face points. Gain
 Pointing'04, where a subject turned the head to look at a marker on the wall, and heads turn less than the
 marker's direction, most in tilt (see the README's Sim-to-real section for what has been measured).
 
-``randomize`` varies, per series and deterministically from its seed, what a photo of that session looks
+``random_studio`` varies, per series and deterministically from its seed, what a photo of that session looks
 like: the lamps (how many, where, colour, intensity) and the wall behind the head (its grey, tint and a
 speckle texture). ``brow_gain`` and ``nose_gain`` change the features that read most differently from real
 faces at 64x64. ``texture`` (a strength in [0, 1]; 0, the default, is off) puts procedural skin and hair
@@ -27,7 +27,7 @@ class Capture:
     tilt_gain: float = 1.0   # head rotation in tilt per degree of label
     pan_gain: float = 1.0    # and in pan
     box_scale: float = 1.0   # face box size relative to the box round the face points
-    randomize: bool = False  # the session's lamps, wall and textures drawn from its seed
+    random_studio: bool = False  # the session's lamps, wall and textures drawn from its seed
     brow_gain: float = 1.0   # brows this many times thicker (and darker above 1): real brows read strongly
     nose_gain: float = 1.0   # the nose stands out of the face this many times as far
     box_shift: float = 0.0   # the box centre moves by this many face widths times -sin(pan)
@@ -88,6 +88,7 @@ class Capture:
     def key(self) -> str:
         """A short stable name for cache folders."""
         fields = asdict(self)
+        fields["randomize"] = fields.pop("random_studio")  # its name when the cache keys were first made
         if not self.texture:
             del fields["texture"]  # off: the key every capture had before textures
         if not self.tilt_curve:

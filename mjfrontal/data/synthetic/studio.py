@@ -110,16 +110,16 @@ def _random_session(spec: mujoco.MjSpec, rig: mujoco.MjsBody, rng: np.random.Gen
 class Studio:
     """Renders one head: ``render(tilt, pan)`` gives the RGB frame and the face box (x, y, w, h).
 
-    ``capture`` says how a label is photographed (``capture.Capture``); with ``capture.randomize`` the
+    ``capture`` says how a label is photographed (``capture.Capture``); with ``capture.random_studio`` the
     session's lamps and wall are drawn from ``session_seed`` (any ``numpy.random.default_rng`` seed)."""
 
     def __init__(self, params: HeadParams, width: int = WIDTH, height: int = HEIGHT,
                  distance: float = DISTANCE, fovy: float = FOVY, capture: Capture = DEFAULT_CAPTURE,
                  session_seed=None):
-        if capture.randomize and session_seed is None:
+        if capture.random_studio and session_seed is None:
             raise ValueError("a randomised capture needs a session_seed (the series' seed)")
         self.capture = capture
-        session = np.random.default_rng(session_seed) if capture.randomize else None
+        session = np.random.default_rng(session_seed) if capture.random_studio else None
         spec, self.face = studio_spec(params, width, height, fovy, session, capture.texture)
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)

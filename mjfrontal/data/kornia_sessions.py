@@ -1,7 +1,7 @@
 """Image-space domain randomisation of a FaceSet (kornia), for training on the procedural heads and flying at
 real faces.
 
-``randomized_faces(faces, series, sessions)`` makes ``sessions`` randomised copies of every listed series:
+``kornia_sessions(faces, series, sessions)`` makes ``sessions`` randomised copies of every listed series:
 a new FaceSet whose series are those copies, as if each head had been photographed that many more times
 under other lamps, cameras and sensors. Every crop gets its own draw of one kornia pipeline on float RGB in
 [0, 1]: colour (brightness, contrast, saturation, hue, grey), procedural plasma shading (skin texture and
@@ -38,7 +38,7 @@ def sim2real_pipeline(strength: float = 1.0) -> torch.nn.Module:
     )
 
 
-def randomize_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0, progress: bool = False) -> np.ndarray:
+def kornia_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0, progress: bool = False) -> np.ndarray:
     """Randomised copies of ``crops`` (any leading shape, then 64x64x3 uint8 RGB), the same shape."""
     flat = np.ascontiguousarray(crops).reshape(-1, *crops.shape[-3:])
     out = np.empty_like(flat)
@@ -52,7 +52,7 @@ def randomize_crops(crops: np.ndarray, strength: float = 1.0, seed: int = 0, pro
     return out.reshape(crops.shape)
 
 
-def randomized_faces(faces: FaceSet, series: tuple[int, ...], sessions: int, strength: float = 1.0,
+def kornia_sessions(faces: FaceSet, series: tuple[int, ...], sessions: int, strength: float = 1.0,
                      seed: int = 0, keep_original: bool = True, progress: bool = True) -> FaceSet:
     """A FaceSet of ``sessions`` randomised copies of each of ``series`` (after the originals, if kept).
 
@@ -63,7 +63,7 @@ def randomized_faces(faces: FaceSet, series: tuple[int, ...], sessions: int, str
     idx = list(series)
     base = faces.crops[idx]
     copies = [np.asarray(base)] if keep_original else []
-    copies += [randomize_crops(base, strength, seed=seed * 1000 + k, progress=progress) for k in range(sessions)]
+    copies += [kornia_crops(base, strength, seed=seed * 1000 + k, progress=progress) for k in range(sessions)]
     crops = np.concatenate(copies)
     return FaceSet(crops=crops, views=crops, source=f"{faces.source}, {sessions} randomised sessions "
                                                     f"(strength {strength}, seed {seed})")
