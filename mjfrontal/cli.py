@@ -153,7 +153,7 @@ def _track(args: argparse.Namespace) -> int:
 
 def _freezes(part: str) -> bool:
     """Whether ``part`` is a --freeze value that keeps layers fixed (an unknown one is named by DQNConfig)."""
-    from .agents.fast_dqn import FREEZE
+    from .agents.extractors import FREEZE
 
     return part in FREEZE and part != "none"
 

@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from mjfrontal.agents.dqn import DoubleDQN, table_i_policy_kwargs
+from mjfrontal.agents.dqn import DoubleDQN
+from mjfrontal.agents.extractors import table_i_policy_kwargs
 from mjfrontal.training.config import get_preset
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -48,7 +49,8 @@ def test_plain_double_dqn_is_the_fast_one_s_function_and_learns(synthetic_faces)
 
 
 def test_the_plain_dqn_imports_no_accelerator():
-    code = "import sys, mjfrontal.agents.dqn\nassert not [m for m in sys.modules if m.startswith('mjfrontal.accel')]\n"
+    code = ("import sys, mjfrontal.agents.dqn, mjfrontal.agents.extractors\n"
+            "assert not [m for m in sys.modules if m.startswith('mjfrontal.accel')]\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=False)
     assert result.returncode == 0, result.stderr[-2000:]
 

@@ -12,7 +12,7 @@ from torch import nn
 from mjfrontal.accel import kernels
 from mjfrontal.accel.backward import DenseTraining
 from mjfrontal.accel.optim import FusedRMSprop
-from mjfrontal.agents.fast_dqn import FastTableIExtractor, _fold_bn
+from mjfrontal.agents.fast_extractor import FastTableIExtractor, _fold_bn
 from mjfrontal.training.config import get_preset
 from mjfrontal.training.dqn import make_env, make_model
 

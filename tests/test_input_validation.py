@@ -32,9 +32,9 @@ from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
 from mjfrontal.training import CheckpointError, DQNConfig, get_preset, train_dqn
 from mjfrontal.training.checkpoint import load_checkpoint
 from mjfrontal.training.dqn import make_env, make_model
-from mjfrontal.agents.trunk import load_trunk
+from mjfrontal.agents.init_from import load_trunk
 from mjfrontal.training.ppo import PPO_PRESETS, PPOConfig, make_ppo, make_vec_env, train_ppo
-from mjfrontal.training.weights import save_qnet
+from mjfrontal.agents.qnet import save_qnet
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

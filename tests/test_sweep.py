@@ -71,7 +71,7 @@ def test_sweep_cli_trains_every_trial_from_the_trunk(synthetic_faces, cache_dir,
     """`mjfrontal sweep --init-from REL --freeze convolutions`: each trial (run by Ray in a folder of its own)
     starts from that file, found by its absolute path, and keeps its convolutions."""
     from mjfrontal import cli
-    from mjfrontal.agents.trunk import trunk_tensors
+    from mjfrontal.agents.init_from import trunk_tensors
 
     torch.manual_seed(3)
     save_pose_net(TableINet(n_outputs=2), tmp_path / "pose.safetensors")

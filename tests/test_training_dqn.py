@@ -8,7 +8,7 @@ import torch
 from stable_baselines3.common.logger import configure
 
 from mjfrontal.accel.optim import FusedRMSprop
-from mjfrontal.agents.fast_dqn import FastTableIExtractor
+from mjfrontal.agents.fast_extractor import FastTableIExtractor
 from mjfrontal.agents.network import TableINet, standalone_net
 from mjfrontal.training import get_preset, rgb01_preprocess
 from mjfrontal.training.config import PAPER, DQNConfig

@@ -11,7 +11,7 @@ from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
 from mjfrontal.agents.pose import PoseConfig
-from mjfrontal.agents.trunk import trunk_tensors
+from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.training.cli import SIM2REAL_EVERY, SIM2REAL_STEPS, build_parser, config_from_args, dataset_of
 from mjfrontal.training.dqn import train_dqn
 from mjfrontal.training.trunk import pose_trunk

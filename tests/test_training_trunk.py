@@ -5,7 +5,7 @@ from safetensors.torch import load_file
 
 from mjfrontal.agents.network import TableINet
 from mjfrontal.agents.pose import preprocess, save_pose_net
-from mjfrontal.agents.trunk import trunk_tensors
+from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.agents.weights import WeightsError
 from mjfrontal.training import get_preset
 from mjfrontal.training.cli import build_parser, config_from_args

@@ -1,7 +1,8 @@
 """DQN training: the config and presets, the training loop, checkpoints and trained weights."""
 from .checkpoint import CheckpointError, latest_checkpoint, list_checkpoints
 from .config import PRESETS, DQNConfig, get_preset
-from .weights import WeightsError, load_qnet, rgb01_preprocess, save_qnet
+from ..agents.qnet import load_qnet, rgb01_preprocess, save_qnet
+from ..agents.weights import WeightsError
 
 
 def train_dqn(*args, **kwargs) -> dict:

@@ -8,7 +8,7 @@ import sys
 from dataclasses import replace
 from pathlib import Path
 
-from ..agents.fast_dqn import FREEZE
+from ..agents.extractors import FREEZE
 from ..arguments import TargetAction, count, run_command, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS

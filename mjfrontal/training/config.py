@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import torch
 
 from .. import accel
-from ..agents.fast_dqn import FREEZE
+from ..agents.extractors import FREEZE
 from ..envs.backends import BACKENDS
 from ..data.grid import check_target
 from ..envs.reward import VARIANTS
@@ -79,7 +79,7 @@ class DQNConfig:
     # (SVEA; agents/augment.py); 0: none, as the paper
     augment_shift: int = 0
     # Start the convolutions and the 128-64 dense layers from a Table I network we trained (a pose regressor,
-    # a DQN or a continuous agent .safetensors; agents.trunk); None: from scratch. freeze: keep its
+    # a DQN or a continuous agent .safetensors; agents.init_from); None: from scratch. freeze: keep its
     # "convolutions" (and their batch norm statistics) fixed, training the dense layers, or its whole "trunk",
     # training the Q head alone
     init_from: str | None = None

@@ -33,13 +33,13 @@ from ..agents.augment import RandomShift
 from ..agents.fast_dqn import FastDoubleDQN, fast_policy_kwargs
 from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
-from ..agents.trunk import load_trunk, trunk_tensors
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
 from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
 from .config import DQNConfig, check_freeze, torch_threads
 from .cycle import Evaluations
 from .logs import LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
-from .weights import average_qnets, rgb01_preprocess, save_qnet
+from ..agents.qnet import average_qnets, rgb01_preprocess, save_qnet
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
 RESUMABLE_CHANGES = ("total_steps", "eval_every", "eval_episodes", "keep_checkpoints", "torch_threads", "bf16",

@@ -29,10 +29,10 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 from tqdm.auto import tqdm
 
-from ..agents.fast_dqn import FastTableIExtractor as TableIExtractor  # bf16, channels-last, folded inference
+from ..agents.fast_extractor import FastTableIExtractor
 from ..agents.network import standalone_net
 from ..agents.rates import RateAgent, save_rate_net
-from ..agents.trunk import load_trunk, trunk_tensors
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
 from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
@@ -127,7 +127,7 @@ def make_ppo(config: PPOConfig, env) -> PPO:
                 learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
                 clip_range=config.clip_range, ent_coef=config.ent_coef, vf_coef=config.vf_coef,
                 max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu", verbose=0,
-                policy_kwargs={"features_extractor_class": TableIExtractor, "net_arch": [],
+                policy_kwargs={"features_extractor_class": FastTableIExtractor, "net_arch": [],
                                "log_std_init": config.log_std_init})
     if config.init_from:
         load_trunk(model.policy.features_extractor, config.init_from)

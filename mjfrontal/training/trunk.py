@@ -12,7 +12,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from ..agents.pose import PoseConfig, save_pose_net, train_pose_regressor
-from ..agents.trunk import trunk_tensors
+from ..agents.init_from import trunk_tensors
 from ..agents.weights import read_metadata
 
 # 12 epochs over the set's train images; the main job's trunk ships as models/sim2real-pose.safetensors
