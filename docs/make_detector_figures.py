@@ -21,7 +21,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjfrontal.data.detected import hpid_detections, layout_folder  # noqa: E402
+from mjfrontal.data.detected import hpid_detections  # noqa: E402
+from mjfrontal.data.sources import layout_folder  # noqa: E402
 from mjfrontal.data.detector import BOX_SCALE  # noqa: E402
 from mjfrontal.data.grid import PANS, POSES  # noqa: E402
 from mjfrontal.data.synthetic.dataset import load_synthetic  # noqa: E402

@@ -11,7 +11,7 @@ from .arguments import SEED_MAX, TargetAction, count, non_negative, seed  # noqa
 from .arguments import run_command
 from .data.sources import DATASETS
 from .envs.backends import BACKENDS
-from .envs.crop import CROPS, FALLBACKS
+from .data.crops import CROPS, FALLBACKS
 from .extras import MissingExtraError
 from .files import atomic_write, check_output, check_output_dir
 
@@ -117,7 +117,8 @@ def _evaluate_crop(args: argparse.Namespace, faces, splits: dict) -> tuple:
         return faces, {}, {"crop": "annotated"}
     if args.backend == "mujoco":
         return faces, {"crop": "detector", "fallback": args.fallback}, {"crop": "detector", "fallback": args.fallback}
-    from .data.detected import hpid_detections, layout_folder, report
+    from .data.detected import hpid_detections, report
+    from .data.sources import layout_folder
     from .data.hpid import load_hpid
 
     root = layout_folder(faces, args.cache_dir)  # the HPID folder, or the procedural heads' HPID-layout export

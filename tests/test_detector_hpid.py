@@ -10,7 +10,8 @@ import cv2
 import numpy as np
 import pytest
 
-from mjfrontal.data.detected import FALLBACKS, RULES, hpid_detections, nearest_found
+from mjfrontal.data.crops import FALLBACKS
+from mjfrontal.data.detected import RULES, hpid_detections, nearest_found
 from mjfrontal.data.detector import Detection, crop_box
 from mjfrontal.data.grid import POSE_INDEX, POSES
 from mjfrontal.data.hpid import load_hpid, read_jpeg, scan

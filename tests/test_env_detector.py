@@ -94,7 +94,7 @@ def test_the_crop_is_the_detectors_box_on_the_wide_frame(synthetic_faces):
     env = FrontalShotEnv(faces=synthetic_faces, crop="detector")
     try:
         obs, info = env.reset(seed=0, options={"series": 0, "tilt": 0.0, "pan": 0.0})
-        frame = env.crop.frame
+        frame = env.detector_crop.frame
         assert frame.shape == (360, 480, 3) and frame.dtype == np.uint8
         found = FaceDetector()(frame)
         assert info["crop"] == "detected" and info["face_score"] == found.score
@@ -117,15 +117,15 @@ def test_fallback_when_the_detector_misses_a_profile(synthetic_faces):
         last = info["face_box"]
         infos = [keep.step(4)[-1] for _ in range(3)]  # right: pan 15, 30, 45
         assert infos[-1]["pan"] == 45.0
-        assert FaceDetector()(keep.crop.frame) is None  # the detector fails there
+        assert FaceDetector()(keep.detector_crop.frame) is None  # the detector fails there
         assert infos[-1]["crop"] == "kept" and infos[-1]["face_score"] is None
         found = [i["face_box"] for i in [info, *infos] if i["crop"] == "detected"]
         assert infos[-1]["face_box"] == found[-1] and last == found[0]
         obs = keep._observe()  # the same pose again: the kept box cropped from the new frame
-        x, y, w, h = keep.crop.last["face_box"]
+        x, y, w, h = keep.detector_crop.last["face_box"]
         from mjfrontal.data.detector import Detection
 
-        assert np.array_equal(obs, crop_box(keep.crop.frame, Detection(x, y, w, h, 0.0)))
+        assert np.array_equal(obs, crop_box(keep.detector_crop.frame, Detection(x, y, w, h, 0.0)))
 
         blank.reset(seed=0, options=start)
         infos = [blank.step(4)[-1] for _ in range(3)]
@@ -146,7 +146,7 @@ def test_default_crop_is_the_annotated_one(synthetic_faces):
     env = FrontalShotEnv(faces=synthetic_faces)
     named = FrontalShotEnv(faces=synthetic_faces, crop="annotated", fallback="blank", aim_error=(5.0, 5.0))
     try:
-        assert env.crop is None and env.crop_mode == "annotated"
+        assert env.detector_crop is None and env.crop == "annotated"
         obs, info = env.reset(seed=5)
         assert set(info) == KEYS and np.array_equal(obs, env.backend.observation())
         for a in (4, 1, 0):
@@ -184,7 +184,7 @@ def test_video_draws_the_detectors_box_beside_the_agents_crop(synthetic_faces, t
     try:
         out = record_rollout(OracleAgent(), env, tmp_path / "det.mp4", [{"series": 0, "tilt": 0, "pan": 0}],
                              hold=1, progress=False)
-        last_obs, last = env._observe(), dict(env.crop.last)  # the same pose and frame again: the same crop
+        last_obs, last = env._observe(), dict(env.detector_crop.last)  # the same pose and frame again: the same crop
     finally:
         env.close()
     frames = [f for f in imageio.get_reader(out)]

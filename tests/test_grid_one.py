@@ -15,7 +15,7 @@ def _boundaries(values):
 def test_one_grid_definition():
     assert orbit.TILTS is grid.TILTS and orbit.PANS is grid.PANS
     assert orbit.nearest_grid_index is grid.nearest_grid_index
-    assert orbit.TILT_LIMITS == grid.TILT_RANGE and orbit.PAN_LIMITS == grid.PAN_RANGE
+    assert orbit.TILT_RANGE is grid.TILT_RANGE and orbit.PAN_RANGE is grid.PAN_RANGE
 
 
 @pytest.mark.parametrize("axis", ["tilt", "pan"])

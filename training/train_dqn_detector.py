@@ -12,7 +12,7 @@ import json
 import sys
 
 from mjfrontal.arguments import count
-from mjfrontal.data.detected import FALLBACKS
+from mjfrontal.data.crops import FALLBACKS
 from mjfrontal.data.hpid import load_hpid
 from mjfrontal.training.config import PRESETS, get_preset
 from mjfrontal.training.dqn import train_dqn

@@ -18,8 +18,8 @@ import torch
 from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, pose_errors, save_pose_net, train_pose_regressor
 from mjfrontal.cli import count, non_negative, seed
 from mjfrontal.data import load_faces
-from mjfrontal.data.detected import FALLBACKS
-from mjfrontal.data.hpid import CROPS, load_hpid
+from mjfrontal.data.crops import CROPS, FALLBACKS
+from mjfrontal.data.hpid import load_hpid
 from mjfrontal.data.sources import DATASETS
 from mjfrontal.envs.backends import BACKENDS
 from mjfrontal.evaluation import as_dicts, evaluate, markdown_table

@@ -13,9 +13,6 @@ needs them: the plain Double DQN (:mod:`mjfrontal.agents.dqn`) is torch alone, a
 """
 from __future__ import annotations
 
-INSTALL = "pip install 'mjfrontal[accel]' (and a C++ compiler: g++ or clang++)"
-
-
 def kernels_available() -> bool:
     """The fused kernels (``fused=True``) built and loaded here; tried once per process."""
     from . import kernels

@@ -18,8 +18,7 @@ from pathlib import Path
 import torch
 
 from ..data.cache import cache_root, ensure
-from . import INSTALL
-from .kernels import FLAGS, SOURCE, KernelBuildError, _cpu_flags, compiler_version, once, require_built
+from .kernels import FLAGS, INSTALL, SOURCE, KernelBuildError, _cpu_flags, compiler_version, once, require_built
 
 UPDATE_SOURCE = SOURCE.with_name("update.cpp")
 # block.cpp's flags (its kernels must round as the ctypes library's do); the extension adds its own PIC/shared.

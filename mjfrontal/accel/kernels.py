@@ -26,8 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from ..data.cache import cache_root, ensure
-from . import INSTALL
-
+INSTALL = "pip install 'mjfrontal[accel]' (and a C++ compiler: g++ or clang++)"  # what the accelerators need
 SOURCE = Path(__file__).with_name("block.cpp")
 LIBRARY = "block.so"
 FLAGS = ["-O3", "-march=native", "-fopenmp-simd", "-fno-math-errno", "-ffp-contract=off", "-shared", "-fPIC",

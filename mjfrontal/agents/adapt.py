@@ -13,6 +13,7 @@ import numpy as np
 import torch
 from torch import nn
 
+from ..data.grid import OBS_SHAPE
 from .network import TableINet
 
 
@@ -24,7 +25,7 @@ def adapt_batch_norm(net: TableINet, images: np.ndarray,
     All images go through in one batch, so each layer's statistics are the exact mean and (unbiased) variance
     over the images, computed on the layer's input as the adapted layers below it normalise it."""
     images = np.asarray(images)
-    if images.ndim != 4 or images.shape[1:] != (64, 64, 3) or images.dtype != np.uint8 or len(images) < 2:
+    if images.ndim != 4 or images.shape[1:] != OBS_SHAPE or images.dtype != np.uint8 or len(images) < 2:
         raise ValueError(f"adapt_batch_norm needs (N >= 2, 64, 64, 3) uint8 images, got {images.shape} "
                          f"{images.dtype}")
     adapted = copy.deepcopy(net)

@@ -11,7 +11,7 @@ import torch
 from tqdm.auto import tqdm
 
 from ..data import PANS, TILTS, FaceSet
-from ..data.grid import check_target
+from ..data.grid import OBS_SHAPE, check_target
 from ..fields import AT_LEAST_1, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .network import TableINet
 from .weights import load_table_i, save_table_i
@@ -51,7 +51,7 @@ class PoseConfig:
 
 
 def _grid_samples(faces: FaceSet, series: tuple[int, ...]) -> tuple[torch.Tensor, torch.Tensor]:
-    images = torch.from_numpy(np.ascontiguousarray(faces.grid[list(series)])).reshape(-1, 64, 64, 3)
+    images = torch.from_numpy(np.ascontiguousarray(faces.grid[list(series)])).reshape(-1, *OBS_SHAPE)
     poses = torch.tensor([(t, p) for t in TILTS for p in PANS], dtype=torch.float32).repeat(len(series), 1)
     return images, poses
 

@@ -15,6 +15,7 @@ import torch
 from safetensors import SafetensorError
 from safetensors.torch import load_file, safe_open, save_file
 
+from ..data.grid import OBS_SHAPE
 from ..files import atomic_write
 from .network import TableINet
 
@@ -99,8 +100,8 @@ def probe(net: torch.nn.Module, preprocess: Callable[[torch.Tensor], torch.Tenso
     """Run ``net`` (in eval mode; its mode is restored) on a blank and a random 64x64 RGB frame through
     ``preprocess``; raise ``error`` naming ``path``, the frame and the first layer whose output is not finite
     (finite weights can still overflow)."""
-    frames = torch.zeros(2, 64, 64, 3, dtype=torch.uint8)
-    frames[1] = torch.randint(0, 256, (64, 64, 3), dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
+    frames = torch.zeros(2, *OBS_SHAPE, dtype=torch.uint8)
+    frames[1] = torch.randint(0, 256, OBS_SHAPE, dtype=torch.uint8, generator=torch.Generator().manual_seed(0))
     first: list[str] = []
 
     def hook(module, args, output, name):

@@ -3,7 +3,7 @@
 The detector (:mod:`.detector`) runs once on every frame; its boxes, scores and the 64x64 crops are cached
 (:mod:`.cache`) beside the annotated entry, keyed by the source files, the detector's settings and the crop's
 scale. A frame where it finds no face takes the ``fallback``, the same two rules as the flown env's
-``crop='detector'`` (:mod:`mjfrontal.envs.crop`), made for a data set where each pose is one still frame:
+``crop='detector'`` (:mod:`.crops`), made for a data set where each pose is one still frame:
 
 - ``"keep"`` (default): the box of the nearest pose of the same series where a face was found (the pose the
   drone would come from; nearest in degrees of tilt and pan, ties to the pose listed first in ``POSES``),
@@ -22,10 +22,10 @@ import numpy as np
 from tqdm.auto import tqdm
 
 from .cache import cache_root, load_or_build
+from .crops import check_crop
 from .detector import BOX_SCALE, Detection, FaceDetector, crop_box
-from .grid import POSES
-
-FALLBACKS = ("keep", "blank")
+from .grid import OBS_SHAPE, POSES
+from .hpid_files import HPIDError, read_box, read_jpeg, resolve_path, scan, source_key
 RULES = {"keep": "no face found: the box of the nearest pose of the series where one was found, cropped from this "
                  "frame (blank if the series has none)",
          "blank": "no face found: an all-zero crop"}
@@ -54,8 +54,7 @@ class HPIDDetections:
 
     def crops(self, fallback: str = "keep") -> np.ndarray:
         """The (n_series, 93, 64, 64, 3) RGB crops with the fallback rule for frames without a face."""
-        if fallback not in FALLBACKS:
-            raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+        check_crop("detector", fallback)
         if fallback == "keep":
             return self.keep_crops
         return np.where(self.found[..., None, None, None], self.keep_crops, np.uint8(0))
@@ -71,9 +70,7 @@ class HPIDDetections:
 
 def detect_hpid(files: list[list[Path]], source_key: str, cache_dir=None, progress: bool = True,
                 scale: float = BOX_SCALE) -> HPIDDetections:
-    """The detector on every frame of ``files`` (:func:`mjfrontal.data.hpid.scan`), built once into the cache."""
-    from .hpid import read_box, read_jpeg
-
+    """The detector on every frame of ``files`` (:func:`mjfrontal.data.hpid_files.scan`), built once into the cache."""
     detector = FaceDetector()
     name = f"{detector!r} scale={scale!r} v{_VERSION}"
     key = hashlib.sha256(f"{source_key} {name}".encode()).hexdigest()[:16]
@@ -83,7 +80,7 @@ def detect_hpid(files: list[list[Path]], source_key: str, cache_dir=None, progre
         boxes = np.full((n, len(POSES), 4), np.nan)
         scores = np.full((n, len(POSES)), np.nan)
         annotated = np.empty((n, len(POSES), 4), np.int64)
-        crops = np.zeros((n, len(POSES), 64, 64, 3), np.uint8)
+        crops = np.zeros((n, len(POSES), *OBS_SHAPE), np.uint8)
         source = np.full((n, len(POSES)), -1, np.int64)
         jobs = [(s, i, path) for s, paths in enumerate(files) for i, path in enumerate(paths)]
         frames = {}
@@ -121,27 +118,11 @@ def nearest_found(found: np.ndarray) -> np.ndarray:
 def hpid_detections(path, cache_dir=None, progress: bool = True) -> HPIDDetections:
     """The detector on every frame of the HPID-layout folder ``path`` (the real HPID, or the procedural heads'
     export), from the cache when built before."""
-    from .hpid import HPIDError, _cache_key, resolve_path, scan
-
     root = resolve_path(path)
     if root is None:
         raise HPIDError("the detector crops need an HPID-layout folder: pass --hpid PATH or set $MJFRONTAL_HPID")
     files = scan(root)
-    return detect_hpid(files, _cache_key(files), cache_dir, progress)
-
-
-def layout_folder(faces, cache_dir=None) -> Path:
-    """The HPID-layout folder a FaceSet was read from: the HPID's own, or the built-in procedural heads' export
-    in the cache (``load_synthetic``'s default folder)."""
-    if faces.heads is None:
-        return Path(faces.source)
-    from .synthetic.dataset import PERSONS, SEED, VERSION
-
-    folder = cache_root(cache_dir) / f"synthetic-v{VERSION}-p{PERSONS}-s{SEED}"
-    if faces.n_series != 2 * PERSONS or not folder.is_dir():
-        raise ValueError(f"{faces.source}: the detector crops need the HPID-layout folder of these heads; only the "
-                         f"built-in set's export ({folder}) is known")
-    return folder
+    return detect_hpid(files, source_key(files), cache_dir, progress)
 
 
 def report(detections: HPIDDetections, splits: dict, fallback: str) -> dict:

@@ -18,7 +18,7 @@ that is what issue 16 measures.
 -0.5, finds 72% of the HPID's faces (52% at dlib's 0) with one box in 1,395 off the face (IoU < 0.3 with the
 annotation); the HPID's plain backgrounds leave little to mistake for a face.
 
-The crop (:func:`crop_box`) is the authors' HPID crop (:func:`mjfrontal.data.hpid.crop_face`: the box's
+The crop (:func:`crop_box`) is the authors' HPID crop (:func:`mjfrontal.data.hpid_files.crop_face`: the box's
 half sizes clamped to the frame, bilinear to 64x64) of the detector's box scaled by ``BOX_SCALE`` about its
 centre: dlib's box is larger than the HPID's tight annotation (median side ratio 1.30 on the train persons'
 frames), and the scale makes a detector crop frame the face as the annotated crops the agents learnt on do.
@@ -29,7 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .hpid import crop_face
+from .hpid_files import crop_face
 
 ADJUST_THRESHOLD = -0.5
 UPSAMPLE = 0

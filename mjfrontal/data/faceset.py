@@ -5,7 +5,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .grid import GRID_POSE_INDEX, POSE_INDEX, SERIES_PER_PERSON, person_of, split_series
+from .grid import GRID_POSE_INDEX, OBS_SHAPE, POSE_INDEX, SERIES_PER_PERSON, person_of, split_series
 
 
 @dataclass(frozen=True)
@@ -27,7 +27,7 @@ class FaceSet:
     train_persons: int | None = None
 
     def __post_init__(self):
-        if self.crops.ndim != 5 or self.crops.shape[1:] != (len(POSE_INDEX), 64, 64, 3):
+        if self.crops.ndim != 5 or self.crops.shape[1:] != (len(POSE_INDEX), *OBS_SHAPE):
             raise ValueError(f"crops must have shape (n_series, 93, 64, 64, 3), got {self.crops.shape}")
         if self.views.shape[:2] != self.crops.shape[:2]:
             raise ValueError(f"views {self.views.shape} and crops {self.crops.shape} disagree on series/poses")

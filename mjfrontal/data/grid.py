@@ -18,6 +18,8 @@ TILT_INDEX: dict[int, int] = {t: i for i, t in enumerate(TILTS)}
 PAN_INDEX: dict[int, int] = {p: i for i, p in enumerate(PANS)}
 TILT_RANGE = (float(TILTS[0]), float(TILTS[-1]))  # the continuous poses of the MDP's part of the sphere
 PAN_RANGE = (float(PANS[0]), float(PANS[-1]))
+OBS_SIZE = 64  # px: the paper's observation is a 64 x 64 RGB face crop, at every pose
+OBS_SHAPE = (OBS_SIZE, OBS_SIZE, 3)
 
 
 def check_target(target, what: str = "target") -> tuple[float, float]:

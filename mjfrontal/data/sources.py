@@ -2,7 +2,9 @@
 from __future__ import annotations
 
 import os
+from pathlib import Path
 
+from .cache import cache_root
 from .faceset import FaceSet
 from .hpid import HPIDError, load_hpid, resolve_path
 
@@ -31,3 +33,17 @@ def load_faces(faces: FaceSet | None = None, hpid: str | os.PathLike | None = No
     from .synthetic.dataset import load_synthetic  # MuJoCo rendering: only when asked for
 
     return load_synthetic(cache_dir=cache_dir, progress=progress)
+
+
+def layout_folder(faces, cache_dir=None) -> Path:
+    """The HPID-layout folder a FaceSet was read from: the HPID's own, or the built-in procedural heads' export
+    in the cache (``load_synthetic``'s default folder)."""
+    if faces.heads is None:
+        return Path(faces.source)
+    from .synthetic.dataset import PERSONS, SEED, VERSION  # MuJoCo rendering: only when asked for
+
+    folder = cache_root(cache_dir) / f"synthetic-v{VERSION}-p{PERSONS}-s{SEED}"
+    if faces.n_series != 2 * PERSONS or not folder.is_dir():
+        raise ValueError(f"{faces.source}: the detector crops need the HPID-layout folder of these heads; only the "
+                         f"built-in set's export ({folder}) is known")
+    return folder

@@ -12,6 +12,7 @@ import torch
 
 from ..agents.policies import QNetworkAgent
 from ..agents.weights import check_finite, probe
+from ..data.grid import OBS_SHAPE
 from ..extras import require
 from ..files import atomic_write
 
@@ -71,7 +72,7 @@ def export_onnx(agent: QNetworkAgent, path: str | os.PathLike) -> Path:
     require("onnx", "deploy", "the ONNX export")  # torch's exporter writes through it
     path = Path(path)
     probe(agent.net, agent.preprocess, agent.name, ValueError)  # (its loader probed it too: an agent built in code)
-    example = torch.zeros(1, 64, 64, 3, dtype=torch.uint8)
+    example = torch.zeros(1, *OBS_SHAPE, dtype=torch.uint8)
     with atomic_write(path) as tmp, torch.no_grad(), warnings.catch_warnings():
         warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the mean vector is a constant: as intended
         # the TorchScript exporter on purpose: the torch.export one needs onnxscript, and this net is static
@@ -121,8 +122,8 @@ class OnnxAgent:
         """Refuse a model whose Q-values are not finite on a blank or a random frame (finite initializers can
         still overflow), as the other loaders do."""
         rng = np.random.default_rng(0)
-        for frame, obs in (("a blank", np.zeros((64, 64, 3), np.uint8)),
-                           ("a random", rng.integers(0, 256, (64, 64, 3), dtype=np.uint8))):
+        for frame, obs in (("a blank", np.zeros(OBS_SHAPE, np.uint8)),
+                           ("a random", rng.integers(0, 256, OBS_SHAPE, dtype=np.uint8))):
             try:
                 q = np.asarray(self.q_values(obs))
             except Exception as exc:  # onnxruntime's own types: a graph whose input is not (1, 64, 64, 3) uint8

@@ -9,10 +9,11 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
-from ..data.grid import check_target
+from ..data.grid import OBS_SHAPE, check_target
 from ..fields import check_integer, check_real, check_strength
 from .backends import BACKENDS, Backend, make_backend
-from .crop import AIM_ERROR, CROPS, FALLBACKS, DetectorCrop
+from ..data.crops import check_crop
+from .crop import AIM_ERROR, DetectorCrop
 from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error
 
@@ -115,9 +116,9 @@ class FrontalShotBase(gym.Env):
         self.backend_name = backend
         self.motion = None if head_motion is None else HeadMotion(head_motion, head_speed, *head_limits)
         self.backend: Backend = make_backend(backend, self.faces)
-        self.crop_mode, self.crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
+        self.crop, self.detector_crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
         self.look_strength = check_look_strength(look_strength, backend, self.faces, crop)
-        self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
+        self.observation_space = spaces.Box(0, 255, OBS_SHAPE, np.uint8)
         self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
         self.drone_tilt, self.drone_pan, self.head_tilt, self.head_pan = 0.0, 0.0, 0.0, 0.0
         self.last_action = "none"
@@ -126,12 +127,12 @@ class FrontalShotBase(gym.Env):
         """Seed the env (Gymnasium's ``Env.reset``); the subclasses' ``reset`` calls it first. With the detector
         crop, a seed also reseeds the aiming error's own generator."""
         super().reset(seed=seed)
-        if self.crop is not None and (seed is not None or self.crop.rng is None):
-            self.crop.seed(self.np_random)
+        if self.detector_crop is not None and (seed is not None or self.detector_crop.rng is None):
+            self.detector_crop.seed(self.np_random)
 
     def _observe(self) -> np.ndarray:
         """The observation now: the backend's own crop, or the detector's crop of the wide frame."""
-        return self.backend.observation() if self.crop is None else self.crop.observation()
+        return self.backend.observation() if self.detector_crop is None else self.detector_crop.observation()
 
     def _series_pool(self, split: str, series, train_persons) -> tuple[int, ...]:
         if series is not None:
@@ -173,8 +174,8 @@ class FrontalShotBase(gym.Env):
         self.backend.set_head(self.head_tilt, self.head_pan)
         self._arrive(tilt, pan)
         self.reward_fn.reset(self.error(self.tilt, self.pan))
-        if self.crop is not None:
-            self.crop.reset()
+        if self.detector_crop is not None:
+            self.detector_crop.reset()
         return self._observe(), self._info()
 
     def _turn_head(self) -> None:
@@ -195,8 +196,8 @@ class FrontalShotBase(gym.Env):
                 "head_tilt": self.head_tilt, "head_pan": self.head_pan}
         if flight:
             info["flight"] = flight
-        if self.crop is not None:
-            info.update(self.crop.last)
+        if self.detector_crop is not None:
+            info.update(self.detector_crop.last)
         return info
 
     def render(self) -> np.ndarray | None:
@@ -230,10 +231,7 @@ def check_look_strength(look_strength, backend_name: str, faces: FaceSet, crop: 
 def _detector_crop(crop: str, backend_name: str, backend: Backend, fallback: str, aim_error) -> DetectorCrop | None:
     """None for the annotated crop (the backend's own observation), else the detector crop; its options are
     checked either way."""
-    if crop not in CROPS:
-        raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
-    if fallback not in FALLBACKS:
-        raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+    check_crop(crop, fallback)
     expected = f"aim_error must be (bias, jitter) standard deviations in degrees, got {aim_error!r}"
     if isinstance(aim_error, (str, bytes)) or not hasattr(aim_error, "__len__"):
         raise TypeError(expected)

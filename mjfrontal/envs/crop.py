@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import numpy as np
 
-CROPS = ("annotated", "detector")
-FALLBACKS = ("keep", "blank")
+from ..data.crops import check_crop
+from ..data.grid import OBS_SHAPE
+
 AIM_ERROR = (1.5, 0.5)  # deg: per-episode bias, per-frame jitter (standard deviations per axis)
-CROP_SIZE = 64
 
 
 class DetectorCrop:
@@ -37,8 +37,7 @@ class DetectorCrop:
     def __init__(self, backend, fallback: str = "keep", aim_error: tuple[float, float] = AIM_ERROR):
         from ..data.detector import FaceDetector
 
-        if fallback not in FALLBACKS:
-            raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+        check_crop("detector", fallback)
         if not hasattr(backend, "wide_frame"):
             raise ValueError(f"crop='detector' needs a backend that renders a wide frame (mujoco); "
                              f"{type(backend).__name__} has none")
@@ -73,7 +72,7 @@ class DetectorCrop:
         self.last = {"crop": status, "face_box": None if box is None else _box(box),
                      "face_score": None if found is None else float(found.score)}
         if box is None:
-            return np.zeros((CROP_SIZE, CROP_SIZE, 3), np.uint8)
+            return np.zeros(OBS_SHAPE, np.uint8)
         return crop_box(frame, box)
 
 

@@ -124,8 +124,8 @@ def record_rollout(agent, env: FrontalShotBase, out: str | os.PathLike, starts: 
                     if env.motion is not None:
                         caption[-1] += f"   head turned to {info['head_tilt']:+.0f}/{info['head_pan']:+.0f}"
                     frame = camera.frame()
-                    if env.crop is not None:  # the detector's view in place of the oracle camera's
-                        frame = np.concatenate([detector_panels(env.crop, obs), frame[:, DRONE_W:]], axis=1)
+                    if env.detector_crop is not None:  # the detector's view in place of the oracle camera's
+                        frame = np.concatenate([detector_panels(env.detector_crop, obs), frame[:, DRONE_W:]], axis=1)
                     frame = _caption(frame, caption)
                     for _ in range(hold):
                         writer.append_data(frame)

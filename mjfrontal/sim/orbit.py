@@ -14,12 +14,11 @@ import numpy as np
 # The grid and its nearest-cell lookup live in data/grid.py (one definition for every layer); re-exported here.
 from ..data.grid import PAN_RANGE, PANS, TILT_RANGE, TILTS, nearest_grid_index
 
-__all__ = ["TILTS", "PANS", "TILT_LIMITS", "PAN_LIMITS", "HEAD_POS", "direction", "pose_to_position",
+__all__ = ["TILTS", "PANS", "TILT_RANGE", "PAN_RANGE", "HEAD_POS", "direction", "pose_to_position",
            "pose_to_point", "position_to_pose", "nearest_grid_index", "check_pose"]
 
-TILT_LIMITS: tuple[float, float] = TILT_RANGE  # the flight bounds: the grid's range
-PAN_LIMITS: tuple[float, float] = PAN_RANGE
-HEAD_POS: tuple[float, float, float] = (0.0, 0.0, 1.7)
+# The flight bounds are the grid's TILT_RANGE and PAN_RANGE.
+HEAD_POS: tuple[float, float, float] = (0.0, 0.0, 1.7)  # the head centre, the orbit's (m); SimParams.head_pos
 
 
 def direction(tilt: float, pan: float) -> tuple[float, float, float]:
@@ -56,7 +55,7 @@ def check_pose(tilt, pan, what: str = "pose") -> tuple[float, float]:
     tilt, pan = float(tilt), float(pan)
     if not (math.isfinite(tilt) and math.isfinite(pan)):
         raise ValueError(f"{what}: tilt and pan must be finite, got ({tilt}, {pan})")
-    if not (TILT_LIMITS[0] <= tilt <= TILT_LIMITS[1] and PAN_LIMITS[0] <= pan <= PAN_LIMITS[1]):
-        raise ValueError(f"{what}: (tilt, pan) = ({tilt}, {pan}) is outside tilt {list(TILT_LIMITS)}, "
-                         f"pan {list(PAN_LIMITS)} (degrees)")
+    if not (TILT_RANGE[0] <= tilt <= TILT_RANGE[1] and PAN_RANGE[0] <= pan <= PAN_RANGE[1]):
+        raise ValueError(f"{what}: (tilt, pan) = ({tilt}, {pan}) is outside tilt {list(TILT_RANGE)}, "
+                         f"pan {list(PAN_RANGE)} (degrees)")
     return tilt, pan

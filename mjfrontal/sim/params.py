@@ -4,6 +4,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ..data.grid import OBS_SIZE
+from .orbit import HEAD_POS
+
 
 @dataclass(frozen=True)
 class ControllerGains:
@@ -57,7 +60,7 @@ class SimParams:
     """
 
     radius: float = 1.5
-    head_pos: tuple[float, float, float] = (0.0, 0.0, 1.7)
+    head_pos: tuple[float, float, float] = HEAD_POS
     head_yaw: float = 0.0
     face_size: float = 0.25
     live_frame: float = 0.15
@@ -83,7 +86,7 @@ class SimParams:
     rate_acc: float = 120.0
     rate_jerk: float = 600.0
 
-    obs_size: int = 64
+    obs_size: int = OBS_SIZE
     view_size: int = 256
     auto_zoom: bool = True
 

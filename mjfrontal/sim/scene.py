@@ -25,12 +25,13 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from ..data.grid import OBS_SIZE
 from ..data.heads import HeadModel, head_model
 from .orbit import PANS, TILTS, pose_to_position
 from .params import SimParams
 
 TEMPLATE = resources.files("mjfrontal.assets") / "scene.xml"  # a Traversable: a file in a wheel or a checkout
-FACE_PX = 64
+FACE_PX = OBS_SIZE  # an atlas cell: one face crop
 TEMPLATE_MASS = 1.2  # the template's inertia is for this mass; other masses scale it
 ROTORS = ("rotor_fl", "rotor_fr", "rotor_bl", "rotor_br")
 

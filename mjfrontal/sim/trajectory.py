@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 
-from .orbit import PAN_LIMITS, TILT_LIMITS
+from ..data.grid import PAN_RANGE, TILT_RANGE
 
 
 def sphere_reference(center, e, a, r, de, da, dr, dde, dda, ddr):
@@ -131,8 +131,8 @@ class RateReference:
 
     def __init__(self, center, head_yaw: float, radius: float, acc: float, jerk: float, dt: float):
         self.center, self.yaw, self.radius = center, head_yaw, radius
-        self.tilt_axis = _RateAxis(TILT_LIMITS[0], TILT_LIMITS[1], acc, jerk, dt)
-        self.pan_axis = _RateAxis(PAN_LIMITS[0], PAN_LIMITS[1], acc, jerk, dt)
+        self.tilt_axis = _RateAxis(TILT_RANGE[0], TILT_RANGE[1], acc, jerk, dt)
+        self.pan_axis = _RateAxis(PAN_RANGE[0], PAN_RANGE[1], acc, jerk, dt)
 
     def hold(self, tilt: float, pan: float) -> None:
         self.tilt_axis.hold(tilt)

@@ -8,7 +8,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from ..hpid import crop_face
+from ..hpid_files import crop_face
 from .export import person_subject
 from .head import series_variant, subject
 from .studio import Studio
