@@ -15,13 +15,19 @@ from .motion import relative_pose
 
 
 class Backend(Protocol):
+    """What the envs ask of a backend (:mod:`mjfrontal.sim.backend`'s ``MujocoBackend`` documents each call). A
+    backend that cannot do one (the lookup backend draws no wide frame) raises ValueError saying so."""
+
     def reset(self, series: int, tilt: float, pan: float) -> None: ...
     def move_to(self, tilt: float, pan: float) -> dict: ...
     def fly_rates(self, tilt_rate: float, pan_rate: float, duration: float) -> dict: ...
     def set_head(self, tilt: float, pan: float) -> None: ...
+    def set_look(self, look) -> None: ...
     def pose(self) -> tuple[float, float]: ...
     def observation(self) -> np.ndarray: ...
+    def wide_frame(self, yaw_error: float = 0.0, pitch_error: float = 0.0) -> np.ndarray: ...
     def view(self) -> np.ndarray: ...
+    def drawn(self) -> tuple: ...
     def close(self) -> None: ...
 
 
@@ -62,6 +68,18 @@ class LookupBackend:
 
     def view(self) -> np.ndarray:
         return np.array(self.faces.view(self._series, TILTS[self._ti], PANS[self._pi]))
+
+    def set_look(self, look) -> None:
+        if look is not None:
+            raise ValueError("the lookup backend replays a data set's images: it has no render to randomise "
+                             "(backend='mujoco' renders the live heads)")
+
+    def wide_frame(self, yaw_error: float = 0.0, pitch_error: float = 0.0) -> np.ndarray:
+        raise ValueError("the lookup backend replays a data set's crops: it has no wide camera frame for a "
+                         "detector (backend='mujoco' renders one)")
+
+    def drawn(self) -> tuple:
+        raise ValueError("the lookup backend replays images: it has no MuJoCo scene to draw (backend='mujoco')")
 
     def close(self) -> None:
         pass

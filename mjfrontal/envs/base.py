@@ -21,7 +21,8 @@ SPLITS = ("train", "test", "all")
 
 
 class FrontalShotBase(gym.Env):
-    """Shared machinery of the frontal-shot envs; subclasses define the action space and ``step``.
+    """Shared machinery of the frontal-shot envs; subclasses define the action space, the check of an action and
+    the drone's move (``_checked_action``, ``_move``: the rest of ``step`` is this class's).
 
     ## Arguments
     Keyword only, in four groups (the subclasses add their own; every one is checked, see below).
@@ -177,6 +178,26 @@ class FrontalShotBase(gym.Env):
         if self.detector_crop is not None:
             self.detector_crop.reset()
         return self._observe(), self._info()
+
+    def step(self, action):
+        """Gymnasium's step: the action checked (before anything moves), the head's move, the drone's
+        (:meth:`_move`, the task's own), then the reward and the observation of the new pose."""
+        checked = self._checked_action(action)
+        self._turn_head()
+        flight, self.last_action = self._move(checked)
+        self.steps += 1
+        reward = self.reward_fn(self.error(self.tilt, self.pan))
+        truncated = self.steps >= self.max_episode_steps
+        return self._observe(), reward, False, truncated, self._info(flight)
+
+    def _checked_action(self, action):
+        """The task's action checked (TypeError or ValueError naming it), in the form :meth:`_move` takes."""
+        raise NotImplementedError
+
+    def _move(self, action) -> tuple[dict, str]:
+        """Fly the drone by the checked action and :meth:`_arrive` at its new pose; the flight's metrics and the
+        action as words (for ``render``)."""
+        raise NotImplementedError
 
     def _turn_head(self) -> None:
         """The head's move of this step (before the drone's): nothing for a still head."""

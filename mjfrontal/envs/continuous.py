@@ -83,7 +83,8 @@ class FrontalShotContinuousEnv(FrontalShotBase):
         pan = _option(options, "pan", PAN_RANGE, self.np_random)
         return self._start(int(series), tilt, pan)
 
-    def step(self, action):
+    def _checked_action(self, action) -> tuple[float, float]:
+        """(tilt rate, pan rate) in deg/s."""
         try:
             action = np.asarray(action)
         except ValueError as exc:  # a ragged nesting of lists
@@ -95,14 +96,13 @@ class FrontalShotContinuousEnv(FrontalShotBase):
             raise ValueError(f"action must be 2 finite numbers (tilt rate, pan rate) of shape (2,), got shape "
                              f"{action.shape}: {action}")
         tilt_rate, pan_rate = np.clip(action.astype(np.float64), -1.0, 1.0) * self.rate_max
-        self._turn_head()
+        return tilt_rate, pan_rate
+
+    def _move(self, action: tuple[float, float]) -> tuple[dict, str]:
+        tilt_rate, pan_rate = action
         flight = self.backend.fly_rates(float(tilt_rate), float(pan_rate), self.decision_period)
         self._arrive(*self.backend.pose())
-        self.last_action = f"rates {tilt_rate:+.0f}/{pan_rate:+.0f} deg/s"
-        self.steps += 1
-        reward = self.reward_fn(self.error(self.tilt, self.pan))
-        truncated = self.steps >= self.max_episode_steps
-        return self._observe(), reward, False, truncated, self._info(flight)
+        return flight, f"rates {tilt_rate:+.0f}/{pan_rate:+.0f} deg/s"
 
 
 def _option(options: dict, key: str, bounds: tuple[float, float], rng: np.random.Generator) -> float:

@@ -38,9 +38,6 @@ class DetectorCrop:
         from ..data.detector import FaceDetector
 
         check_crop("detector", fallback)
-        if not hasattr(backend, "wide_frame"):
-            raise ValueError(f"crop='detector' needs a backend that renders a wide frame (mujoco); "
-                             f"{type(backend).__name__} has none")
         self.backend, self.fallback, self.aim_error = backend, fallback, tuple(float(v) for v in aim_error)
         self.detector = FaceDetector()
         self.rng: np.random.Generator | None = None

@@ -92,19 +92,17 @@ class FrontalShotEnv(FrontalShotBase):
         obs, info = self._start(int(series), TILTS[self.tilt_index], PANS[self.pan_index])
         return obs, info
 
-    def step(self, action):
-        name, d_tilt, d_pan = ACTIONS[check_integer(action, "action", 0, len(ACTIONS) - 1)]
+    def _checked_action(self, action) -> tuple[str, int, int]:
+        return ACTIONS[check_integer(action, "action", 0, len(ACTIONS) - 1)]
+
+    def _move(self, action: tuple[str, int, int]) -> tuple[dict, str]:
+        name, d_tilt, d_pan = action
         ti = min(max(self.tilt_index + d_tilt, 0), len(TILTS) - 1)
         pi = min(max(self.pan_index + d_pan, 0), len(PANS) - 1)
-        self._turn_head()
         flight = self.backend.move_to(TILTS[ti], PANS[pi])
         self.tilt_index, self.pan_index = ti, pi
         self._arrive(TILTS[ti], PANS[pi])
-        self.last_action, self.steps = name, self.steps + 1
-        error = self.error(self.tilt, self.pan)
-        reward = self.reward_fn(error)
-        truncated = self.steps >= self.max_episode_steps
-        return self._observe(), reward, False, truncated, self._info(flight)
+        return flight, name
 
 
 def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.Generator) -> int:
