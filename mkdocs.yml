@@ -79,36 +79,40 @@ validation:  # every one of these a warning, so --strict fails on it
 
 nav:
   - Home: index.md
-  - Results: results.md
-  - Simulator: simulator.md
-  - Environments:
-      - envs/index.md
-      - FrontalShot-v0: envs/frontal-shot.md
-      - FrontalShotContinuous-v0: envs/frontal-shot-continuous.md
-  - Procedural heads: procedural-heads.md
-  - Data (HPID): data.md
-  - Training: training.md
-  - Evaluation: evaluation.md
-  - Beyond the paper: beyond.md
-  - Sim-to-real:
-      - The recipe: sim2real-recipe.md
-      - Lab notes: sim2real.md
-  - Face detector: detector.md
-  - Benchmarks: benchmarks.md
-  - Reproducing the paper: reproducing.md
-  - Reliability: reliability.md
-  - Layout: layout.md
-  - API reference:
-      - api/index.md
-      - mjfrontal.envs: api/envs.md
-      - mjfrontal.data: api/data.md
-      - mjfrontal.sim: api/sim.md
-      - mjfrontal.accel: api/accel.md
-      - mjfrontal.agents: api/agents.md
-      - mjfrontal.training: api/training.md
-      - mjfrontal.evaluation: api/evaluation.md
-      - mjfrontal.deploy: api/deploy.md
-  - Project:
+  - Guide:
+      - Simulator: simulator.md
+      - Environments:
+          - envs/index.md
+          - FrontalShot-v0: envs/frontal-shot.md
+          - FrontalShotContinuous-v0: envs/frontal-shot-continuous.md
+      - Procedural heads: procedural-heads.md
+      - Data (HPID): data.md
+      - Training: training.md
+      - Evaluation: evaluation.md
+      - Face detector: detector.md
+      - Reproducing the paper: reproducing.md
+  - Results:
+      - Results: results.md
+      - Beyond the paper: beyond.md
+      - Sim-to-real:
+          - The recipe: sim2real-recipe.md
+          - Lab notes: sim2real.md
+      - Benchmarks: benchmarks.md
+  - Reference:
+      - API reference:
+          - api/index.md
+          - mjfrontal.envs: api/envs.md
+          - mjfrontal.data: api/data.md
+          - mjfrontal.sim: api/sim.md
+          - mjfrontal.accel: api/accel.md
+          - mjfrontal.agents: api/agents.md
+          - mjfrontal.training: api/training.md
+          - mjfrontal.evaluation: api/evaluation.md
+          - mjfrontal.deploy: api/deploy.md
+      - Reliability: reliability.md
+      - Citing: citing.md
+  - Development:
+      - Layout: layout.md
+      - Extending: extending.md
       - Contributing: contributing.md
       - Changelog: changelog.md
-      - Citing: citing.md

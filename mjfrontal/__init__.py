@@ -7,7 +7,7 @@ import os
 
 # MuJoCo picks its OpenGL platform when it is first imported: default to headless EGL before anything does,
 # and Mesa's software rasteriser to drawing on the calling thread (for 64 x 64 frames its worker threads cost
-# more than they save: 0.07 ms a frame instead of 0.2 ms on 2 cores). Every submodule import runs this first.
+# more than they save: docs/benchmarks.md, "Rendering threads"). Every submodule import runs this first.
 os.environ.setdefault("MUJOCO_GL", "egl")
 os.environ.setdefault("LP_NUM_THREADS", "0")
 

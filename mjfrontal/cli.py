@@ -11,6 +11,7 @@ from .arguments import SEED_MAX, TargetAction, count, non_negative, seed  # noqa
 from .arguments import run_command
 from .data.sources import DATASETS
 from .envs.backends import BACKENDS
+from .evaluation.protocol import PAPER_EPISODES, PAPER_SEED, PAPER_STEPS
 from .data.crops import CROPS, FALLBACKS
 from .extras import MissingExtraError
 from .files import atomic_write, check_output, check_output_dir
@@ -241,14 +242,14 @@ def _add_evaluate(sub) -> None:
     ev.add_argument("--train-persons", type=count, default=None,
                     help="persons in the train split (default: the paper's 10 of 15; a data set of another size "
                          "needs it)")
-    ev.add_argument("--episodes", type=count, default=500, help="episodes per split (paper: 500; not with "
+    ev.add_argument("--episodes", type=count, default=PAPER_EPISODES, help="episodes per split (paper: 500; not with "
                                                                    "--every-start)")
     ev.add_argument("--every-start", action="store_true",
                     help="the every-start protocol: one episode from every grid start (tilt x pan) of every series "
                          "of the split instead of --episodes sampled starts; the signed final error (the bias) is "
                          "reported per split and per person either way")
-    ev.add_argument("--steps", type=count, default=20, help="actions per episode")
-    ev.add_argument("--seed", type=seed, default=12345)
+    ev.add_argument("--steps", type=count, default=PAPER_STEPS, help="actions per episode")
+    ev.add_argument("--seed", type=seed, default=PAPER_SEED)
     ev.add_argument("--json", default="runs/evaluate.json", metavar="PATH", help="where the JSON report goes")
     ev.add_argument("--crop", choices=CROPS, default="annotated",
                     help="annotated (default): the annotated face box (lookup) or the oracle camera (mujoco); "
@@ -289,7 +290,7 @@ def _add_video(sub) -> None:
     vi.add_argument("--agent", required=True, metavar="SPEC", help="as for evaluate")
     vi.add_argument("--out", default="rollout.mp4", metavar="FILE.mp4")
     vi.add_argument("--episodes", type=count, default=3)
-    vi.add_argument("--steps", type=count, default=20, help="actions per episode")
+    vi.add_argument("--steps", type=count, default=PAPER_STEPS, help="actions per episode")
     vi.add_argument("--split", choices=("train", "test", "all"), default="test")
     vi.add_argument("--seed", type=seed, default=0)
     vi.add_argument("--fps", type=count, default=8)
@@ -316,7 +317,7 @@ def _add_track(sub) -> None:
     tk.add_argument("--split", choices=("train", "test", "all"), default="test")
     tk.add_argument("--episodes", type=count, default=100)
     tk.add_argument("--steps", type=count, default=40)
-    tk.add_argument("--seed", type=seed, default=12345)
+    tk.add_argument("--seed", type=seed, default=PAPER_SEED)
     tk.add_argument("--out", default="runs/tracking.png", metavar="FILE.png", help="the figure; the CSV goes "
                                                                                    "beside it")
     _add_data_args(tk)

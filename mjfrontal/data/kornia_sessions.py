@@ -6,8 +6,8 @@ a new FaceSet whose series are those copies, as if each head had been photograph
 under other lamps, cameras and sensors. Every crop gets its own draw of one kornia pipeline on float RGB in
 [0, 1]: colour (brightness, contrast, saturation, hue, grey), procedural plasma shading (skin texture and
 uneven light), the camera's roll, offset and scale (which also covers another face-box convention), blur and
-sensor noise. The copies are made once, up front: at ~4 ms a crop the pipeline is too slow for the training
-loop on a CPU, and made once it costs nothing per step. The same seed gives the same crops, bit for bit.
+sensor noise. The copies are made once, up front: the pipeline is too slow for the training loop on a CPU
+(docs/sim2real.md), and made once it costs nothing per step. The same seed gives the same crops, bit for bit.
 """
 from __future__ import annotations
 

@@ -1,15 +1,11 @@
-"""Where the 64 x 64 observation comes from: the oracle crop (``"annotated"``), or a face detector run on the drone
-camera's wide frame (``"detector"``), as a real drone would have to.
+"""The detector crop of the flown frame: a face detector run on the drone camera's wide frame, as a real drone would
+have to (``crop="detector"``; the crop names and the fallback rules are in :mod:`mjfrontal.data.crops`).
 
-``"annotated"``: the backend's own observation (mujoco: the gimbal camera centres the face and zooms so that it
-fills the frame; lookup: the HPID's annotated face box). ``"detector"`` (mujoco backend only): the backend
-renders the wide frame (:mod:`mjfrontal.sim.wide`) with the gimbal aimed at the head centre off by a seeded
-aiming error, :class:`mjfrontal.data.detector.FaceDetector` looks for the face in it, and the paper's crop is
-taken from the box it returns. When it finds no face, ``fallback`` decides:
-
-- ``"keep"`` (default): crop the last box found in this episode, at its place in the frame (a tracker holding its
-  last box), or a blank (all-zero) frame if the episode has found none yet;
-- ``"blank"``: a blank frame.
+The mujoco backend renders the wide frame (:mod:`mjfrontal.sim.wide`) with the gimbal aimed at the head centre off
+by a seeded aiming error, :class:`mjfrontal.data.detector.FaceDetector` looks for the face in it, and the paper's
+crop is taken from the box it returns. When it finds no face, ``fallback`` decides: ``"keep"`` (default) crops the
+last box found in this episode at its place in the frame, or gives a blank (all-zero) frame if the episode has
+found none yet; ``"blank"`` a blank frame.
 
 ``info`` then carries ``crop`` (``"detected"``, ``"kept"`` or ``"blank"``), ``face_box`` (the (x, y, w, h)
 pixel box in the wide frame that was cropped, None for a blank frame) and ``face_score`` (the detector's score

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..data import PANS, TILTS, FaceSet
+from .protocol import PAPER_EPISODES, PAPER_STEPS
 
 MEAN_BGR = np.array([109, 114, 131])
 
@@ -51,7 +52,8 @@ class ReplayEnv:
         return self.images[(self.person, TILTS[self.ti], PANS[self.pi])] - MEAN_BGR
 
 
-def replay_evaluate(q_bgr, faces: FaceSet, lo: int, hi: int, seed: int, episodes: int = 500, steps: int = 20):
+def replay_evaluate(q_bgr, faces: FaceSet, lo: int, hi: int, seed: int, episodes: int = PAPER_EPISODES,
+                    steps: int = PAPER_STEPS):
     """(mean reward, mean |tilt|, mean |pan|) of a greedy agent given as ``q_bgr(obs_bgr_minus_mean) -> Q``."""
     env = ReplayEnv(faces, lo, hi, seed)
     rewards, tilts, pans = [], [], []

@@ -37,8 +37,7 @@ class SimParams:
             chin and cheek to cheek, as the HPID's face boxes frame it.
     Physics and control:
         timestep: physics step (s). 10 ms, one step per control tick, keeps the drone within 1 cm of the
-            sphere (about 3 mm on single grid moves, 8 mm on long random walks) and the flown env above 1,000
-            steps/s; 5 ms (2 steps per tick) gives about 2.4 mm on single moves and is ~25% slower.
+            sphere (docs/simulator.md measures it against 5 ms).
         control_hz: controller rate; ``timestep`` must divide its period (substeps per control tick).
         mass: drone mass (kg); the template's inertia is scaled with it.
         thrust_max_ratio: per-rotor thrust limit as a multiple of the per-rotor hover thrust.

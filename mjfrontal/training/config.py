@@ -17,6 +17,7 @@ from ..agents.extractors import FREEZE
 from ..envs.backends import BACKENDS
 from ..data.grid import check_target
 from ..envs.reward import VARIANTS
+from ..evaluation.protocol import PAPER_EPISODES, PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 
 
@@ -64,9 +65,9 @@ class DQNConfig:
     exploration_steps: int = 75_000
     # Evaluation (the paper's protocol) and checkpoints
     eval_every: int = 100_000
-    eval_episodes: int = 500
-    eval_steps: int = 20
-    eval_seed: int = 12345
+    eval_episodes: int = PAPER_EPISODES
+    eval_steps: int = PAPER_STEPS
+    eval_seed: int = PAPER_SEED
     # the split whose mean reward picks best.safetensors: "train", as the paper chose; "test" for a set whose
     # test split is held-out procedural persons (the sim-to-real set), never for the real HPID's test persons
     select_on: str = "train"
@@ -183,7 +184,7 @@ PAPER = DQNConfig(
     learning_starts=500, train_freq=1, gradient_steps=1, target_update_interval=500,
     bootstrap_on_truncation=False, huber_delta=1.0, learning_rate=5e-5, rmsprop_alpha=0.9, rmsprop_eps=1e-7,
     max_grad_norm=None, gamma=0.95, bn_momentum=0.01, exploration_initial_eps=1.0, exploration_final_eps=0.1,
-    exploration_steps=900_000, eval_every=100_000, eval_episodes=500, seed=1, fused=None, td_thread=True)
+    exploration_steps=900_000, eval_every=100_000, eval_episodes=PAPER_EPISODES, seed=1, fused=None, td_thread=True)
 
 # A first run on a CPU laptop (75k steps, ~15 min here at 87 steps/s): a replay pool 20x the paper's, a 5x
 # learning rate, exploration over the whole run, time limits bootstrapped (the state does not show the step

@@ -1,8 +1,8 @@
 """PPO on the continuous env: commanded tilt/pan rates, the Table I network as a shared actor-critic trunk.
 
-Why PPO and not SAC: on this CPU an update of the image network costs ~5 ms per batch of 32. SAC updates
-an actor and two critics on a batch every env step (~40 ms a step); PPO reuses each rollout sample for a few
-epochs (~1.5 ms a step), and reaches the discrete agent's error within 100k steps.
+Why PPO and not SAC: SAC updates an actor and two critics on a batch every env step, PPO reuses each rollout
+sample for a few epochs, which is many times cheaper a step on a CPU (measured: docs/beyond.md and
+docs/benchmarks.md).
 
 Run folder (``out_dir``):
   config.json                  the PPOConfig
@@ -36,6 +36,7 @@ from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
 from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
+from ..evaluation.protocol import PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
@@ -85,8 +86,8 @@ class PPOConfig:
     init_from: str | None = None
     eval_every: int = 50_000
     eval_episodes: int = 100
-    eval_steps: int = 20
-    eval_seed: int = 12345
+    eval_steps: int = PAPER_STEPS
+    eval_seed: int = PAPER_SEED
     seed: int = 1
     torch_threads: int = 1
     bf16: bool | None = None  # None: where the CPU has native bf16
