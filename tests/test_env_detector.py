@@ -10,6 +10,8 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from mjfrontal.data.detector import FaceDetector, crop_box
 from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
+from mjfrontal.envs.backends import LookupBackend
+from mjfrontal.envs.crop import DetectorCrop
 
 KEYS = {"tilt", "pan", "error", "series", "subject", "drone_tilt", "drone_pan", "head_tilt", "head_pan"}
 
@@ -171,6 +173,21 @@ def test_detector_crop_inputs_are_checked(synthetic_faces):
         FrontalShotEnv(faces=synthetic_faces, backend="lookup", aim_error=(1.0,))
     with pytest.raises(TypeError, match="aim_error must be"):
         FrontalShotEnv(faces=synthetic_faces, backend="lookup", aim_error=2.0)
+
+
+def test_the_lookup_backend_says_what_it_cannot_do(synthetic_faces):
+    # the Backend protocol's calls that only a rendering backend can answer: a ValueError naming why, not a
+    # missing attribute (the detector crop, the live look and a video reach for them)
+    backend = LookupBackend(synthetic_faces)
+    for call in (backend.wide_frame, backend.drawn, lambda: backend.set_look(object())):
+        with pytest.raises(ValueError, match="the lookup backend replays"):
+            call()
+    backend.set_look(None)  # the plain render: nothing to take off
+    crop = DetectorCrop(backend)
+    crop.seed(np.random.default_rng(0))
+    crop.reset()
+    with pytest.raises(ValueError, match="no wide camera frame"):
+        crop.observation()
 
 
 def test_video_draws_the_detectors_box_beside_the_agents_crop(synthetic_faces, tmp_path):
