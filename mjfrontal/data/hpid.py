@@ -1,9 +1,6 @@
-"""Reading the Head Pose Image Database (Pointing'04, Gourier et al. 2004) from its own folder layout.
-
-Layout: ``PersonNN/personNNSII<tilt><pan>.jpg`` (NN person, S series 1 or 2, II pose index, signed tilt and
-pan) each with a ``.txt`` beside it: the file name, a blank line, ``Face``, then the face box centre x, centre
-y, width and height. The crop is the authors' own: the box with half sizes ``w//2``, ``h//2``, clamped to the
-image, resized to 64x64 with OpenCV's bilinear ``cv2.resize``.
+"""Reading the Head Pose Image Database (Pointing'04, Gourier et al. 2004) into a FaceSet, decoded once into the
+cache: the annotated crops (the authors' own) or the face detector's (:mod:`.detected`). Its folder layout, its
+annotation files, its JPEGs and the authors' crop are :mod:`.hpid_files`' (re-exported here).
 """
 from __future__ import annotations
 
