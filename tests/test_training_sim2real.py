@@ -11,7 +11,7 @@ from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
 from mjfrontal.agents.pose import PoseConfig
-from mjfrontal.agents.trunk import trunk_tensors
+from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.training.cli import build_parser, overrides_of, recipe_name
 from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.dqn import train_dqn

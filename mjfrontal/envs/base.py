@@ -1,8 +1,6 @@
 """The base env: owns the face data, the observation backend, the episode's series and its reward."""
 from __future__ import annotations
 
-import math
-import numbers
 import os
 
 import cv2
@@ -11,63 +9,21 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
-from ..data.grid import PAN_RANGE, TILT_RANGE
+from ..data.grid import OBS_SHAPE, check_target
 from ..data.heads import check_head_detail
+from ..fields import check_integer, check_real, check_strength
 from .backends import BACKENDS, Backend, make_backend
-from .crop import AIM_ERROR, CROPS, FALLBACKS, DetectorCrop
+from ..data.crops import check_crop
+from .crop import AIM_ERROR, DetectorCrop
 from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error
 
 SPLITS = ("train", "test", "all")
 
 
-def _scalar(value):
-    """A 0-d numpy array as its scalar (SB3's ``predict`` returns a discrete action as one)."""
-    return value[()] if isinstance(value, np.ndarray) and value.shape == () else value
-
-
-def check_integer(value, what: str, low: int | None = None, high: int | None = None) -> int:
-    """``value`` as an int: a Python or numpy integer (or a 0-d integer array), within [low, high] where given.
-    Not a bool (Python's bool subclasses int by accident of history: True is no index), not a float (2.7 is
-    no series, and 2.0 as an index hides a bug upstream): TypeError. Out of range: ValueError."""
-    value = _scalar(value)
-    expected = "an integer" + (f" in [{low}, {high}]" if high is not None else f" >= {low}" if low is not None else "")
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Integral):
-        raise TypeError(f"{what} must be {expected}, got {value!r} ({type(value).__name__})")
-    if (low is not None and value < low) or (high is not None and value > high):
-        raise ValueError(f"{what} must be {expected}, got {value!r}")
-    return int(value)
-
-
-def check_real(value, what: str, bounds: tuple[float, float] | None = None) -> float:
-    """``value`` as a finite float (a Python or numpy int or float, not a bool or a string), within
-    ``bounds`` (inclusive) when given."""
-    value = _scalar(value)
-    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
-        raise TypeError(f"{what} must be a real number, got {value!r} ({type(value).__name__})")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValueError(f"{what} must be finite, got {value!r}")
-    if bounds is not None and not bounds[0] <= x <= bounds[1]:
-        raise ValueError(f"{what} must be in [{bounds[0]:g}, {bounds[1]:g}], got {value!r}")
-    return x
-
-
-def check_target(target, what: str = "target") -> tuple[float, float]:
-    """A shot's (tilt, pan) in degrees, checked: two finite numbers on the pose grid's part of the sphere
-    (tilt in TILT_RANGE, pan in PAN_RANGE of :mod:`mjfrontal.data.grid`); no drone pose reaches one outside."""
-    try:
-        if isinstance(target, (str, bytes)):
-            raise TypeError
-        tilt, pan = target
-    except (TypeError, ValueError):
-        raise TypeError(f"{what or 'target'} must be (tilt, pan) in degrees, got {target!r}") from None
-    prefix = f"{what} " if what else ""
-    return check_real(tilt, f"{prefix}tilt", TILT_RANGE), check_real(pan, f"{prefix}pan", PAN_RANGE)
-
-
 class FrontalShotBase(gym.Env):
-    """Shared machinery of the frontal-shot envs; subclasses define the action space and ``step``.
+    """Shared machinery of the frontal-shot envs; subclasses define the action space, the check of an action and
+    the drone's move (``_checked_action``, ``_move``: the rest of ``step`` is this class's).
 
     ## Arguments
     Keyword only, in four groups (the subclasses add their own; every one is checked, see below).
@@ -104,7 +60,7 @@ class FrontalShotBase(gym.Env):
       bias, per-frame jitter) standard deviations in degrees, each in [0, 30]
     - `render_mode` = `None`: `None` or `"rgb_array"` (the drone camera beside a third-person view, pose and action
       written on it)
-    - `randomize` = `0`: domain randomisation of the live 3D heads' render (mujoco backend, a FaceSet with
+    - `look_strength` = `0`: domain randomisation of the live 3D heads' render (mujoco backend, a FaceSet with
       `heads`, the annotated crop), a strength in [0, 1] (`True` is 1, `False` 0, off): each episode draws its
       look at reset from the env's generator (lamps, head colours, wall, camera roll, aim and zoom, and the
       frames' colour response, blur, noise and JPEG; :mod:`mjfrontal.sim.look`), after its start pose, so a seed
@@ -147,7 +103,7 @@ class FrontalShotBase(gym.Env):
                  # what the drone sees: the backend and where its 64 x 64 crop comes from
                  backend: str = "mujoco", crop: str = "annotated", fallback: str = "keep",
                  aim_error: tuple[float, float] = AIM_ERROR, render_mode: str | None = None,
-                 randomize: float = 0.0, head_detail: str | None = None,
+                 look_strength: float = 0.0, head_detail: str | None = None,
                  # a moving subject
                  head_motion: str | None = None, head_speed: float = 5.0,
                  head_limits: tuple[float, float] = (20.0, 45.0)):
@@ -168,9 +124,9 @@ class FrontalShotBase(gym.Env):
         self.backend_name = backend
         self.motion = None if head_motion is None else HeadMotion(head_motion, head_speed, *head_limits)
         self.backend: Backend = make_backend(backend, self.faces, head_detail)
-        self.crop_mode, self.crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
-        self.randomize = check_randomize(randomize, backend, self.faces, crop)
-        self.observation_space = spaces.Box(0, 255, (64, 64, 3), np.uint8)
+        self.crop, self.detector_crop = crop, _detector_crop(crop, backend, self.backend, fallback, aim_error)
+        self.look_strength = check_look_strength(look_strength, backend, self.faces, crop)
+        self.observation_space = spaces.Box(0, 255, OBS_SHAPE, np.uint8)
         self.series, self.tilt, self.pan, self.steps = 0, 0.0, 0.0, 0
         self.drone_tilt, self.drone_pan, self.head_tilt, self.head_pan = 0.0, 0.0, 0.0, 0.0
         self.last_action = "none"
@@ -179,12 +135,12 @@ class FrontalShotBase(gym.Env):
         """Seed the env (Gymnasium's ``Env.reset``); the subclasses' ``reset`` calls it first. With the detector
         crop, a seed also reseeds the aiming error's own generator."""
         super().reset(seed=seed)
-        if self.crop is not None and (seed is not None or self.crop.rng is None):
-            self.crop.seed(self.np_random)
+        if self.detector_crop is not None and (seed is not None or self.detector_crop.rng is None):
+            self.detector_crop.seed(self.np_random)
 
     def _observe(self) -> np.ndarray:
         """The observation now: the backend's own crop, or the detector's crop of the wide frame."""
-        return self.backend.observation() if self.crop is None else self.crop.observation()
+        return self.backend.observation() if self.detector_crop is None else self.detector_crop.observation()
 
     def _series_pool(self, split: str, series, train_persons) -> tuple[int, ...]:
         if series is not None:
@@ -217,18 +173,38 @@ class FrontalShotBase(gym.Env):
         if not 0 <= series < self.faces.n_series:
             raise ValueError(f"reset option 'series' must be in [0, {self.faces.n_series - 1}], got {series}")
         self.series, self.steps, self.last_action = int(series), 0, "none"
-        if self.randomize:
+        if self.look_strength:
             from ..sim.look import draw_look  # the mujoco backend's own: imports MuJoCo only when asked for
 
-            self.backend.set_look(draw_look(self.np_random, self.randomize))
+            self.backend.set_look(draw_look(self.np_random, self.look_strength))
         self.backend.reset(self.series, float(tilt), float(pan))
         self.head_tilt, self.head_pan = (0.0, 0.0) if self.motion is None else self.motion.reset(self.np_random)
         self.backend.set_head(self.head_tilt, self.head_pan)
         self._arrive(tilt, pan)
         self.reward_fn.reset(self.error(self.tilt, self.pan))
-        if self.crop is not None:
-            self.crop.reset()
+        if self.detector_crop is not None:
+            self.detector_crop.reset()
         return self._observe(), self._info()
+
+    def step(self, action):
+        """Gymnasium's step: the action checked (before anything moves), the head's move, the drone's
+        (:meth:`_move`, the task's own), then the reward and the observation of the new pose."""
+        checked = self._checked_action(action)
+        self._turn_head()
+        flight, self.last_action = self._move(checked)
+        self.steps += 1
+        reward = self.reward_fn(self.error(self.tilt, self.pan))
+        truncated = self.steps >= self.max_episode_steps
+        return self._observe(), reward, False, truncated, self._info(flight)
+
+    def _checked_action(self, action):
+        """The task's action checked (TypeError or ValueError naming it), in the form :meth:`_move` takes."""
+        raise NotImplementedError
+
+    def _move(self, action) -> tuple[dict, str]:
+        """Fly the drone by the checked action and :meth:`_arrive` at its new pose; the flight's metrics and the
+        action as words (for ``render``)."""
+        raise NotImplementedError
 
     def _turn_head(self) -> None:
         """The head's move of this step (before the drone's): nothing for a still head."""
@@ -248,8 +224,8 @@ class FrontalShotBase(gym.Env):
                 "head_tilt": self.head_tilt, "head_pan": self.head_pan}
         if flight:
             info["flight"] = flight
-        if self.crop is not None:
-            info.update(self.crop.last)
+        if self.detector_crop is not None:
+            info.update(self.detector_crop.last)
         return info
 
     def render(self) -> np.ndarray | None:
@@ -268,24 +244,22 @@ class FrontalShotBase(gym.Env):
         self.backend.close()
 
 
-def check_randomize(randomize, backend_name: str, faces: FaceSet, crop: str = "annotated") -> float:
-    """The checked randomisation strength: 0 (off) or in (0, 1], only where the live heads are rendered."""
-    strength = float(randomize) if isinstance(randomize, (bool, np.bool_)) else check_real(
-        randomize, "randomize", (0.0, 1.0))
+def check_look_strength(look_strength, backend_name: str, faces: FaceSet, crop: str = "annotated") -> float:
+    """The checked strength of the per-episode look: 0 (off) or in (0, 1], only where the live heads are
+    rendered."""
+    strength = check_strength(look_strength, "look_strength")
     if strength and (backend_name != "mujoco" or faces.heads is None or crop != "annotated"):
-        raise ValueError(f"randomize={randomize!r} randomises the live 3D heads' render: it needs backend='mujoco', "
-                         f"a FaceSet with heads (dataset='synthetic') and crop='annotated'; got backend="
-                         f"{backend_name!r}, {'heads' if faces.heads is not None else 'no heads'}, crop={crop!r}")
+        raise ValueError(f"look_strength={look_strength!r} randomises the live 3D heads' render: it needs "
+                         f"backend='mujoco', a FaceSet with heads (dataset='synthetic') and crop='annotated'; got "
+                         f"backend={backend_name!r}, {'heads' if faces.heads is not None else 'no heads'}, "
+                         f"crop={crop!r}")
     return strength
 
 
 def _detector_crop(crop: str, backend_name: str, backend: Backend, fallback: str, aim_error) -> DetectorCrop | None:
     """None for the annotated crop (the backend's own observation), else the detector crop; its options are
     checked either way."""
-    if crop not in CROPS:
-        raise ValueError(f"crop must be one of {CROPS}, got {crop!r}")
-    if fallback not in FALLBACKS:
-        raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
+    check_crop(crop, fallback)
     expected = f"aim_error must be (bias, jitter) standard deviations in degrees, got {aim_error!r}"
     if isinstance(aim_error, (str, bytes)) or not hasattr(aim_error, "__len__"):
         raise TypeError(expected)

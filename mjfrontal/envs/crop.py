@@ -1,15 +1,11 @@
-"""Where the 64 x 64 observation comes from: the oracle crop (``"annotated"``), or a face detector run on the drone
-camera's wide frame (``"detector"``), as a real drone would have to.
+"""The detector crop of the flown frame: a face detector run on the drone camera's wide frame, as a real drone would
+have to (``crop="detector"``; the crop names and the fallback rules are in :mod:`mjfrontal.data.crops`).
 
-``"annotated"``: the backend's own observation (mujoco: the gimbal camera centres the face and zooms so that it
-fills the frame; lookup: the HPID's annotated face box). ``"detector"`` (mujoco backend only): the backend
-renders the wide frame (:mod:`mjfrontal.sim.wide`) with the gimbal aimed at the head centre off by a seeded
-aiming error, :class:`mjfrontal.data.detector.FaceDetector` looks for the face in it, and the paper's crop is
-taken from the box it returns. When it finds no face, ``fallback`` decides:
-
-- ``"keep"`` (default): crop the last box found in this episode, at its place in the frame (a tracker holding its
-  last box), or a blank (all-zero) frame if the episode has found none yet;
-- ``"blank"``: a blank frame.
+The mujoco backend renders the wide frame (:mod:`mjfrontal.sim.wide`) with the gimbal aimed at the head centre off
+by a seeded aiming error, :class:`mjfrontal.data.detector.FaceDetector` looks for the face in it, and the paper's
+crop is taken from the box it returns. When it finds no face, ``fallback`` decides: ``"keep"`` (default) crops the
+last box found in this episode at its place in the frame, or gives a blank (all-zero) frame if the episode has
+found none yet; ``"blank"`` a blank frame.
 
 ``info`` then carries ``crop`` (``"detected"``, ``"kept"`` or ``"blank"``), ``face_box`` (the (x, y, w, h)
 pixel box in the wide frame that was cropped, None for a blank frame) and ``face_score`` (the detector's score
@@ -25,10 +21,10 @@ from __future__ import annotations
 
 import numpy as np
 
-CROPS = ("annotated", "detector")
-FALLBACKS = ("keep", "blank")
+from ..data.crops import check_crop
+from ..data.grid import OBS_SHAPE
+
 AIM_ERROR = (1.5, 0.5)  # deg: per-episode bias, per-frame jitter (standard deviations per axis)
-CROP_SIZE = 64
 
 
 class DetectorCrop:
@@ -37,11 +33,7 @@ class DetectorCrop:
     def __init__(self, backend, fallback: str = "keep", aim_error: tuple[float, float] = AIM_ERROR):
         from ..data.detector import FaceDetector
 
-        if fallback not in FALLBACKS:
-            raise ValueError(f"fallback must be one of {FALLBACKS}, got {fallback!r}")
-        if not hasattr(backend, "wide_frame"):
-            raise ValueError(f"crop='detector' needs a backend that renders a wide frame (mujoco); "
-                             f"{type(backend).__name__} has none")
+        check_crop("detector", fallback)
         self.backend, self.fallback, self.aim_error = backend, fallback, tuple(float(v) for v in aim_error)
         self.detector = FaceDetector()
         self.rng: np.random.Generator | None = None
@@ -73,7 +65,7 @@ class DetectorCrop:
         self.last = {"crop": status, "face_box": None if box is None else _box(box),
                      "face_score": None if found is None else float(found.score)}
         if box is None:
-            return np.zeros((CROP_SIZE, CROP_SIZE, 3), np.uint8)
+            return np.zeros(OBS_SHAPE, np.uint8)
         return crop_box(frame, box)
 
 

@@ -4,6 +4,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from ..data.grid import OBS_SIZE
+from .orbit import HEAD_POS
+
 
 @dataclass(frozen=True)
 class ControllerGains:
@@ -34,8 +37,7 @@ class SimParams:
             chin and cheek to cheek, as the HPID's face boxes frame it.
     Physics and control:
         timestep: physics step (s). 10 ms, one step per control tick, keeps the drone within 1 cm of the
-            sphere (about 3 mm on single grid moves, 8 mm on long random walks) and the flown env above 1,000
-            steps/s; 5 ms (2 steps per tick) gives about 2.4 mm on single moves and is ~25% slower.
+            sphere (docs/simulator.md measures it against 5 ms).
         control_hz: controller rate; ``timestep`` must divide its period (substeps per control tick).
         mass: drone mass (kg); the template's inertia is scaled with it.
         thrust_max_ratio: per-rotor thrust limit as a multiple of the per-rotor hover thrust.
@@ -57,7 +59,7 @@ class SimParams:
     """
 
     radius: float = 1.5
-    head_pos: tuple[float, float, float] = (0.0, 0.0, 1.7)
+    head_pos: tuple[float, float, float] = HEAD_POS
     head_yaw: float = 0.0
     face_size: float = 0.25
     live_frame: float = 0.15
@@ -83,7 +85,7 @@ class SimParams:
     rate_acc: float = 120.0
     rate_jerk: float = 600.0
 
-    obs_size: int = 64
+    obs_size: int = OBS_SIZE
     view_size: int = 256
     auto_zoom: bool = True
 

@@ -3,7 +3,8 @@ checkpoints and trained weights."""
 from .checkpoint import CheckpointError, latest_checkpoint, list_checkpoints
 from .config import PRESETS, DQNConfig, get_preset
 from .recipes import RECIPES, Recipe, get_recipe, train
-from .weights import WeightsError, load_qnet, rgb01_preprocess, save_qnet
+from ..agents.qnet import load_qnet, rgb01_preprocess, save_qnet
+from ..agents.weights import WeightsError
 
 
 def train_dqn(*args, **kwargs) -> dict:

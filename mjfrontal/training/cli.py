@@ -10,7 +10,7 @@ import math
 import shlex
 import sys
 
-from ..agents.fast_dqn import FREEZE
+from ..agents.extractors import FREEZE
 from ..arguments import TargetAction, parsed, run_command, seed
 from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
@@ -22,7 +22,7 @@ DESCRIPTION = ("Train a recipe (mjfrontal.training.recipes): its data set, its c
                "default, sim2real, is the main job: a pose trunk, then the paper's DQN, on the sim-to-real set "
                "alone, its held-out procedural persons picking the checkpoint. Each config field's flag sets it "
                "over the recipe's value.")
-ALIASES = {"torch_threads": ["--threads"], "target": ["--shot"]}
+ALIASES = {"torch_threads": ["--threads"], "target": ["--shot"], "look_strength": ["--randomize"]}
 CHOICES = {"backend": BACKENDS, "reward": VARIANTS, "freeze": FREEZE, "select_on": ("train", "test"),
            "head_motion": ("turn", "random_walk")}
 HELP = {
@@ -38,7 +38,7 @@ HELP = {
                  "replaces the recipe's trunk stage",
     "freeze": "keep part of the init_from network fixed: its convolutions or its whole trunk",
     "average": "at the end, score the checkpoints' average and keep it when it does at least as well",
-    "randomize": "the live heads' per-episode look randomisation strength in [0, 1]",
+    "look_strength": "the live heads' per-episode look randomisation strength in [0, 1] (0: the plain render)",
 }
 SKIP = ("seed", "preset")  # seed: a flag of its own; preset: the recipe's (--preset names a recipe, as it did)
 

@@ -1,8 +1,8 @@
 """PPO on the continuous env: commanded tilt/pan rates, the Table I network as a shared actor-critic trunk.
 
-Why PPO and not SAC: on this CPU an update of the image network costs ~5 ms per batch of 32. SAC updates
-an actor and two critics on a batch every env step (~40 ms a step); PPO reuses each rollout sample for a few
-epochs (~1.5 ms a step), and reaches the discrete agent's error within 100k steps.
+Why PPO and not SAC: SAC updates an actor and two critics on a batch every env step, PPO reuses each rollout
+sample for a few epochs, which is many times cheaper a step on a CPU (measured: docs/beyond.md and
+docs/benchmarks.md).
 
 Run folder (``out_dir``):
   config.json                  the PPOConfig
@@ -29,13 +29,14 @@ from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 from tqdm.auto import tqdm
 
-from ..agents.fast_dqn import FastTableIExtractor as TableIExtractor  # bf16, channels-last, folded inference
+from ..agents.fast_extractor import FastTableIExtractor
 from ..agents.network import standalone_net
 from ..agents.rates import RateAgent, save_rate_net
-from ..agents.trunk import load_trunk, trunk_tensors
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
-from ..envs.base import check_randomize
+from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
+from ..evaluation.protocol import PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
@@ -53,7 +54,7 @@ PPO_NUMBER_RULES = {
                      "eval_every", "eval_episodes", "eval_steps", "torch_threads"), AT_LEAST_1),
     **dict.fromkeys(("learning_rate", "clip_range", "max_grad_norm"), POSITIVE),
     **dict.fromkeys(("vf_coef", "head_speed"), NON_NEGATIVE),
-    "gamma": DISCOUNT, "gae_lambda": UNIT, "randomize": UNIT, "seed": SEED, "eval_seed": SEED,
+    "gamma": DISCOUNT, "gae_lambda": UNIT, "look_strength": UNIT, "seed": SEED, "eval_seed": SEED,
 }
 
 
@@ -78,16 +79,16 @@ class PPOConfig:
     reward: str = "paper"
     head_motion: str | None = None  # train on a moving subject (see the env's head_motion)
     head_speed: float = 5.0
-    # Domain randomisation of the live heads' render in the training envs (the env's randomize: a strength in
+    # Domain randomisation of the live heads' render in the training envs (the env's look_strength: a strength in
     # [0, 1], 0 off); the evaluations see the plain render
-    randomize: float = 0.0
+    look_strength: float = 0.0
     # Start the trunk (convolutions and the 128-64 dense layers) from another Table I network we trained
     # (a DQN, a pose regressor or a continuous agent .safetensors); None: from scratch
     init_from: str | None = None
     eval_every: int = 50_000
     eval_episodes: int = 100
-    eval_steps: int = 20
-    eval_seed: int = 12345
+    eval_steps: int = PAPER_STEPS
+    eval_seed: int = PAPER_SEED
     seed: int = 1
     torch_threads: int = 1
     bf16: bool | None = None  # None: where the CPU has native bf16
@@ -124,7 +125,7 @@ def make_vec_env(config: PPOConfig, faces) -> VecTransposeImage:
         return lambda: Monitor(FrontalShotContinuousEnv(
             faces=faces, split="train", backend=config.backend, reward=config.reward,
             max_episode_steps=config.max_episode_steps, head_motion=config.head_motion,
-            head_speed=config.head_speed, randomize=config.randomize))
+            head_speed=config.head_speed, look_strength=config.look_strength))
 
     return VecTransposeImage(DummyVecEnv([make(i) for i in range(config.n_envs)]))
 
@@ -134,7 +135,7 @@ def make_ppo(config: PPOConfig, env) -> PPO:
                 learning_rate=config.learning_rate, gamma=config.gamma, gae_lambda=config.gae_lambda,
                 clip_range=config.clip_range, ent_coef=config.ent_coef, vf_coef=config.vf_coef,
                 max_grad_norm=config.max_grad_norm, seed=config.seed, device="cpu", verbose=0,
-                policy_kwargs={"features_extractor_class": TableIExtractor, "net_arch": [],
+                policy_kwargs={"features_extractor_class": FastTableIExtractor, "net_arch": [],
                                "log_std_init": config.log_std_init})
     if config.init_from:
         load_trunk(model.policy.features_extractor, config.init_from)
@@ -216,7 +217,7 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         raise FileExistsError(f"{out} already holds a run: choose another folder")
     if config.init_from:
         trunk_tensors(config.init_from)  # a bad file fails before the run folder is written
-    check_randomize(config.randomize, config.backend, faces)  # and so does randomisation without live heads
+    check_look_strength(config.look_strength, config.backend, faces)  # and so does randomisation without live heads
     out.mkdir(parents=True, exist_ok=True)
     (out / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
     write_records(out, records)

@@ -128,7 +128,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            dataset="hpid", config={"init_from": "models/dqn-default-hpid.safetensors"}),
     Recipe("ppo-sim2real", "PPO on randomised live heads from sim2real-pose-v1's trunk (no real pixel)",
            algorithm="ppo", dataset="synthetic",
-           config={"randomize": 1.0, "init_from": "models/sim2real-pose-v1.safetensors", "total_steps": 100_000,
+           config={"look_strength": 1.0, "init_from": "models/sim2real-pose-v1.safetensors", "total_steps": 100_000,
                    "eval_every": 20_000}),
     Recipe("ppo-smoke", "a few hundred PPO steps on the lookup twin (for tests)", algorithm="ppo",
            dataset="synthetic", preset="smoke"),
