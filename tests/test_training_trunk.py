@@ -1,17 +1,30 @@
-"""A DQN whose trunk starts from another network we trained (a pose regressor), its convolutions frozen or not."""
+"""A DQN whose trunk starts from another network we trained (a pose regressor), its convolutions frozen or not;
+the pose trunk's own fit checkpointed per epoch and resumed bit for bit."""
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file
 
 from mjfrontal.agents.network import TableINet
-from mjfrontal.agents.pose import preprocess, save_pose_net
+from mjfrontal.agents.pose import PoseConfig, preprocess, save_pose_net
 from mjfrontal.agents.trunk import trunk_tensors
 from mjfrontal.agents.weights import WeightsError
 from mjfrontal.training import get_preset
 from mjfrontal.training.cli import build_parser, config_from_args
+from mjfrontal.data import FaceSet
 from mjfrontal.training.dqn import train_dqn
+from mjfrontal.training.trunk import checkpoint_folder, list_epochs, pose_trunk
 
 pytestmark = pytest.mark.usefixtures("one_thread")
+REPO = Path(__file__).resolve().parents[1]
 
 
 def _pose_file(tmp_path):
@@ -75,3 +88,67 @@ def test_bad_trunk_settings_are_refused_before_a_run_folder_is_written(tmp_path,
     args = build_parser().parse_args(["--dataset", "synthetic", "--init-from", "x.safetensors", "--freeze", "trunk"])
     config = config_from_args(args)
     assert config.init_from == "x.safetensors" and config.freeze == "trunk"
+
+
+def _small_set(billboard_faces):
+    """4 persons of the procedural heads, 2 of them trained on: a pose trunk epoch of a fraction of a second."""
+    crops = np.ascontiguousarray(billboard_faces.crops[:8])
+    return FaceSet(crops=crops, views=crops, source="4 procedural persons", train_persons=2)
+
+
+CHILD = """
+import sys, numpy as np, torch
+from mjfrontal.agents.pose import PoseConfig
+from mjfrontal.data import FaceSet
+from mjfrontal.training.trunk import pose_trunk
+torch.set_num_threads(1)
+crops = np.load(sys.argv[1])
+faces = FaceSet(crops=crops, views=crops, source="4 procedural persons", train_persons=2)
+pose_trunk(faces, sys.argv[2], PoseConfig(epochs=int(sys.argv[3])), progress=False)
+"""
+
+
+def test_a_killed_pose_trunk_resumes_bit_for_bit(tmp_path, billboard_faces):
+    faces, config = _small_set(billboard_faces), PoseConfig(epochs=6)
+    reference = load_file(str(pose_trunk(faces, tmp_path / "ref" / "trunk.safetensors", config, progress=False)))
+    assert not checkpoint_folder(tmp_path / "ref" / "trunk.safetensors").exists()  # removed once written
+    np.save(tmp_path / "crops.npy", faces.crops)
+    path = tmp_path / "run" / "trunk.safetensors"
+    folder = checkpoint_folder(path)
+    assert folder == tmp_path / "run" / "trunk"
+    child = subprocess.Popen([sys.executable, "-c", CHILD, str(tmp_path / "crops.npy"), str(path), "6"],
+                             cwd=REPO, env=os.environ | {"OMP_NUM_THREADS": "1"})
+    while not list_epochs(folder) and child.poll() is None:
+        time.sleep(0.005)
+    child.send_signal(signal.SIGKILL)  # a real kill, after the first epoch's checkpoint
+    assert child.wait() == -signal.SIGKILL
+    assert not path.exists() and list_epochs(folder), "the fit ended before it was killed"
+    saved = tmp_path / "saved"
+    shutil.copytree(folder, saved)
+
+    def resumed() -> dict:
+        return load_file(str(pose_trunk(faces, path, config, progress=False)))
+
+    def same(tensors: dict) -> bool:
+        return tensors.keys() == reference.keys() and all(torch.equal(tensors[k], reference[k]) for k in reference)
+
+    assert same(resumed()) and not folder.exists()
+    # the newest checkpoint damaged: named in a warning, the one before it (or none) used, the same trunk
+    path.unlink()
+    shutil.copytree(saved, folder)
+    newest = list_epochs(folder)[-1] / "tensors.safetensors"
+    data = bytearray(newest.read_bytes())
+    data[-1] ^= 0xFF
+    newest.write_bytes(bytes(data))
+    with pytest.warns(RuntimeWarning, match="tensors.safetensors"):
+        assert same(resumed())
+    # checkpoints of another config or data set are refused, naming the field; resume=False starts again
+    path.unlink()
+    shutil.copytree(saved, folder)
+    with pytest.raises(ValueError, match=r"config\.seed: 0 -> 5"):
+        pose_trunk(faces, path, PoseConfig(epochs=6, seed=5), progress=False)
+    other = FaceSet(crops=faces.crops[::-1].copy(), views=faces.crops, source=faces.source, train_persons=2)
+    with pytest.raises(ValueError, match=r"data\.crops_sha256"):
+        pose_trunk(other, path, config, progress=False)
+    assert not path.exists()
+    assert same(load_file(str(pose_trunk(faces, path, config, progress=False, resume=False))))

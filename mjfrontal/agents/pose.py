@@ -70,26 +70,78 @@ def _augment(x: torch.Tensor, y: torch.Tensor, cfg: PoseConfig, g: torch.Generat
     return x, y
 
 
-def train_pose_regressor(faces: FaceSet, series: tuple[int, ...], cfg: PoseConfig = PoseConfig(),
-                         progress: bool = True) -> TableINet:
-    """Fit the Table I CNN to (tilt, pan) of every grid image of ``series``; deterministic for a seed."""
-    torch.manual_seed(cfg.seed)
-    g = torch.Generator().manual_seed(cfg.seed)
-    images, poses = _grid_samples(faces, series)
-    x_all, y_all = preprocess(images), poses / SCALE
-    net = TableINet(n_outputs=2)
-    opt = torch.optim.AdamW(net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, cfg.lr, total_steps=cfg.epochs * -(-len(x_all) // cfg.batch_size))
-    net.train()
-    for _ in tqdm(range(cfg.epochs), desc="pose regressor", unit="epoch", disable=not progress):
-        for idx in torch.randperm(len(x_all), generator=g).split(cfg.batch_size):
-            x, y = _augment(x_all[idx], y_all[idx], cfg, g)
+class PoseFit:
+    """One fit of the Table I CNN to (tilt, pan) of every grid image of ``series``, an epoch at a time;
+    deterministic for a seed. :meth:`tensors` and :meth:`state` hold everything the next epoch depends on (the
+    network with its batch norm statistics, AdamW's state, the schedule, the augmentation's generator and
+    torch's global RNG; numpy's and Python's are not drawn), so a fit restored from them (:meth:`restore`)
+    goes on bit for bit as if never stopped."""
+
+    def __init__(self, faces: FaceSet, series: tuple[int, ...], cfg: PoseConfig):
+        self.cfg, self.epoch = cfg, 0
+        torch.manual_seed(cfg.seed)
+        self.g = torch.Generator().manual_seed(cfg.seed)
+        images, poses = _grid_samples(faces, series)
+        self.x_all, self.y_all = preprocess(images), poses / SCALE
+        self.net = TableINet(n_outputs=2)
+        self.opt = torch.optim.AdamW(self.net.parameters(), lr=cfg.lr, weight_decay=cfg.weight_decay)
+        self.sched = torch.optim.lr_scheduler.OneCycleLR(
+            self.opt, cfg.lr, total_steps=cfg.epochs * -(-len(self.x_all) // cfg.batch_size))
+        self.net.train()
+
+    def run_epoch(self) -> None:
+        cfg, net, opt = self.cfg, self.net, self.opt
+        for idx in torch.randperm(len(self.x_all), generator=self.g).split(cfg.batch_size):
+            x, y = _augment(self.x_all[idx], self.y_all[idx], cfg, self.g)
             loss = torch.nn.functional.smooth_l1_loss(net(x), y, beta=0.1)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
-            sched.step()
-    return net.eval()
+            self.sched.step()
+        self.epoch += 1
+
+    def tensors(self) -> dict[str, torch.Tensor]:
+        out = {f"net.{k}": v for k, v in self.net.state_dict().items()}
+        out |= {f"opt.{i}.{name}": value for i, state in self.opt.state_dict()["state"].items()
+                for name, value in state.items()}
+        out |= {"rng.generator": self.g.get_state(), "rng.torch": torch.get_rng_state()}
+        return {k: v.detach().contiguous().clone() for k, v in out.items()}
+
+    def state(self) -> dict:
+        groups = [{k: v for k, v in g.items() if k != "params"} for g in self.opt.state_dict()["param_groups"]]
+        return {"epoch": self.epoch, "param_groups": groups, "schedule": self.sched.state_dict()}
+
+    def restore(self, tensors: dict[str, torch.Tensor], state: dict) -> None:
+        """Continue from what :meth:`tensors` and :meth:`state` gave (a KeyError, ValueError or RuntimeError
+        when they do not fit this fit's network and optimizer)."""
+        self.net.load_state_dict({k[4:]: v for k, v in tensors.items() if k.startswith("net.")})
+        per_param: dict[int, dict] = {}
+        for key, value in tensors.items():
+            if key.startswith("opt."):
+                index, name = key[4:].split(".", 1)
+                per_param.setdefault(int(index), {})[name] = value
+        groups = self.opt.state_dict()["param_groups"]
+        if len(state["param_groups"]) != len(groups):
+            raise ValueError(f"{len(state['param_groups'])} optimizer parameter groups, expected {len(groups)}")
+        self.opt.load_state_dict({"state": per_param, "param_groups": [
+            {**saved, "betas": tuple(saved["betas"]), "params": g["params"]}
+            for saved, g in zip(state["param_groups"], groups)]})
+        self.sched.load_state_dict(state["schedule"])
+        self.g.set_state(tensors["rng.generator"])
+        torch.set_rng_state(tensors["rng.torch"])
+        self.epoch = int(state["epoch"])
+
+    def finish(self) -> TableINet:
+        return self.net.eval()
+
+
+def train_pose_regressor(faces: FaceSet, series: tuple[int, ...], cfg: PoseConfig = PoseConfig(),
+                         progress: bool = True) -> TableINet:
+    """Fit the Table I CNN to (tilt, pan) of every grid image of ``series``; deterministic for a seed."""
+    fit = PoseFit(faces, series, cfg)
+    for _ in tqdm(range(cfg.epochs), desc="pose regressor", unit="epoch", disable=not progress):
+        fit.run_epoch()
+    return fit.finish()
 
 
 @torch.inference_mode()

@@ -1,6 +1,7 @@
 """FaceSet: the face images of every series and pose, the one thing every backend and agent reads."""
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,15 @@ class FaceSet:
         if train_persons is None:
             train_persons = self.train_persons
         return split_series(self.n_persons, train_persons, source=self.source)
+
+    def fingerprint(self) -> dict:
+        """What a run records of its data set, to refuse resuming it on another: the source, the persons and
+        series, the set's own split, and the SHA-256 of the crops (the agent's input, as decoded) and of the
+        procedural heads' parameters (what the mujoco backend renders live)."""
+        crops = hashlib.sha256(np.ascontiguousarray(self.crops).data).hexdigest()
+        heads = None if self.heads is None else hashlib.sha256(repr(tuple(self.heads)).encode()).hexdigest()
+        return {"source": self.source, "persons": self.n_persons, "series": self.n_series,
+                "train_persons": self.train_persons, "crops_sha256": crops, "heads_sha256": heads}
 
     def _pose(self, tilt: int, pan: int) -> int:
         try:

@@ -63,6 +63,18 @@ def latest_checkpoint(out_dir: str | os.PathLike) -> Path:
     return found[-1]
 
 
+def differences(recorded: dict, current: dict, prefix: str = "") -> list[str]:
+    """Each field (nested ones as ``data.crops_sha256``) whose value differs, as 'field: recorded -> current'."""
+    out = []
+    for key in sorted(set(recorded) | set(current), key=str):
+        was, now = recorded.get(key), current.get(key)
+        if isinstance(was, dict) and isinstance(now, dict):
+            out += differences(was, now, f"{prefix}{key}.")
+        elif was != now:
+            out.append(f"{prefix}{key}: {was!r} -> {now!r}")
+    return out
+
+
 def _base_env(model):
     return model.get_env().unwrapped.envs[0].unwrapped
 
@@ -83,12 +95,8 @@ def _write_json(path: Path, data: dict) -> None:
 
 def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int = 2) -> Path:
     """Checkpoint ``model`` (a DoubleDQN between two env steps) under ``out_dir``; keep the newest ``keep``."""
-    root = checkpoint_root(out_dir)
-    root.mkdir(parents=True, exist_ok=True)
-    final = root / f"{PREFIX}{model.num_timesteps:07d}"
-    tmp = root / f".tmp-{final.name}-{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
+    final = checkpoint_root(out_dir) / f"{PREFIX}{model.num_timesteps:07d}"
+    tmp = new_folder(final)
 
     nets = {f"q_net.{k}": v for k, v in model.q_net.state_dict().items()}
     nets |= {f"q_net_target.{k}": v for k, v in model.q_net_target.state_dict().items()}
@@ -125,18 +133,33 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
         "sealed": True,  # meta.json records every file's checksum
     }
     _write_json(tmp / "state.json", state)
-    seal(tmp, {"checkpoint": VERSION})
-    for name in (*FILES, META):
-        with open(tmp / name, "rb") as f:
+    commit_folder(tmp, final, {"checkpoint": VERSION})
+    for old in list_checkpoints(out_dir)[:-keep]:
+        shutil.rmtree(_hide(old), ignore_errors=True)
+    return final
+
+
+def new_folder(final: Path) -> Path:
+    """An empty temporary folder beside ``final`` to write a checkpoint in (its name starts with '.')."""
+    final.parent.mkdir(parents=True, exist_ok=True)
+    tmp = final.with_name(f".tmp-{final.name}-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    return tmp
+
+
+def commit_folder(tmp: Path, final: Path, meta: dict) -> None:
+    """Seal the complete folder ``tmp`` (meta.json: ``meta`` and each file's size and SHA-256), fsync it and
+    rename it to ``final``, replacing a folder of that name, so a folder under its final name is complete."""
+    seal(tmp, meta)
+    for path in tmp.iterdir():
+        with open(path, "rb") as f:
             os.fsync(f.fileno())
     follow_umask(tmp)  # safetensors writes 0600: the user's umask instead
     replaced = _hide(final) if final.exists() else None
     os.rename(tmp, final)
     if replaced is not None:
         shutil.rmtree(replaced, ignore_errors=True)
-    for old in list_checkpoints(out_dir)[:-keep]:
-        shutil.rmtree(_hide(old), ignore_errors=True)
-    return final
 
 
 def _hide(folder: Path) -> Path:
