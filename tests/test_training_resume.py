@@ -5,9 +5,11 @@ fused kernels, the td thread and the C++ update, where the CPU and compiler have
 heads, with fewer steps and evaluation episodes so that it stays short.
 """
 import csv
+import dataclasses
 import json
 import os
 import re
+import shutil
 import signal
 import subprocess
 import sys
@@ -20,9 +22,10 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file
 
-from mjfrontal.training import get_preset, list_checkpoints, train_dqn
+from mjfrontal.training import DQNConfig, get_preset, list_checkpoints, train_dqn
 from mjfrontal.data.cache import META, seal
 from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
+from mjfrontal.training.cli import main as train_main
 from mjfrontal.training.dqn import make_env, make_model
 
 REPO = Path(__file__).resolve().parents[1]
@@ -242,3 +245,96 @@ def test_a_checkpoint_inside_an_episode_warns(synthetic_faces, tmp_path):
     with pytest.warns(UserWarning, match=re.escape(f"{tmp_path / 'checkpoints' / 'step_0000075'}: step 75 is inside")):
         summary = train_dqn(config.replace(total_steps=100), synthetic_faces, tmp_path, resume=True, progress=False)
     assert summary["steps"] == 100
+
+
+# A run resumes only on the data set and config its checkpoints recorded, and refuses whatever state.json
+# holds that no run writes, naming the field and the file.
+
+SHORT = dict(total_steps=100, eval_every=50, eval_episodes=2, torch_threads=1)
+
+
+@pytest.fixture(scope="module")
+def short_run(synthetic_faces, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("short") / "run"
+    train_dqn(get_preset("smoke", **SHORT), synthetic_faces, out, progress=False)
+    return out
+
+
+def _copy_run(short_run: Path, tmp_path: Path) -> Path:
+    out = tmp_path / "run"
+    shutil.copytree(short_run, out)
+    return out
+
+
+def test_the_run_records_its_data_set_and_resumes_on_it_alone(short_run, synthetic_faces, billboard_faces, tmp_path):
+    out = _copy_run(short_run, tmp_path)
+    config = get_preset("smoke", **SHORT).replace(total_steps=150)
+    recorded = json.loads((out / "data.json").read_text())
+    assert recorded == {"train": synthetic_faces.fingerprint(), "real": None}
+    assert recorded["train"]["persons"] == 15 and len(recorded["train"]["crops_sha256"]) == 64
+    assert read_state(list_checkpoints(out)[-1])["data"] == recorded  # sealed in every checkpoint
+    changed = synthetic_faces.crops.copy()
+    changed[3, 40, 10, 10, 0] ^= 1  # one value of one image: another copy of the "same" set
+    for faces, field in ((dataclasses.replace(synthetic_faces, crops=changed), "train.crops_sha256"),
+                         (billboard_faces, "train.heads_sha256")):
+        with pytest.raises(ValueError, match=rf"cannot resume {re.escape(str(out))} on another data set .*{field}"):
+            train_dqn(config, faces, out, resume=True, progress=False)
+    with pytest.raises(ValueError, match=r"real: None -> \{"):
+        train_dqn(config, synthetic_faces, out, resume=True, progress=False, real_faces=billboard_faces)
+    moved = dataclasses.replace(synthetic_faces, source="/elsewhere/the same heads")
+    with pytest.warns(RuntimeWarning, match="the same images under another name .*train.source"):
+        assert train_dqn(config, moved, out, resume=True, progress=False)["steps"] == 150
+
+
+def test_resume_on_another_dataset_is_refused_on_the_command_line(synthetic_hpid, cache_dir, tmp_path):
+    out = tmp_path / "run"
+    flags = ["--total-steps", "50", "--eval-every", "50", "--eval-episodes", "2"]
+    _train(out, cache_dir, *flags)  # (_command's --dataset synthetic)
+    hpid = [c for c in _command(out, cache_dir, *flags, "--resume", "--total-steps", "100")]
+    hpid[hpid.index("synthetic")] = "hpid"
+    done = subprocess.run([*hpid, "--hpid", str(synthetic_hpid)], cwd=REPO, env=_env(), capture_output=True,
+                          text=True, timeout=600)
+    assert done.returncode == 2 and "on another data set" in done.stderr and "train.heads_sha256" in done.stderr
+    assert "Traceback" not in done.stderr and len(list_checkpoints(out)) == 2
+
+
+def test_a_hand_edited_config_is_refused_naming_the_field(short_run, synthetic_faces, tmp_path, capsys):
+    out = _copy_run(short_run, tmp_path)
+    config = json.loads((out / "config.json").read_text())
+    config["gamma"] = 0.9
+    (out / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match=re.escape(f"{out / 'config.json'} (edited by hand?) differs from the config "
+                                                   "its checkpoint step_0000100 recorded (gamma: 0.95 -> 0.9)")):
+        train_dqn(DQNConfig.from_dict(config), synthetic_faces, out, resume=True, progress=False)
+    assert train_main(["--resume", "--out", str(out), "--no-progress", "--dataset", "synthetic"]) == 2
+    assert "gamma: 0.95 -> 0.9" in capsys.readouterr().err
+    config["gamma"] = 0.95
+    config["total_steps"] = 150  # a setting a resume may change, by hand as on the command line
+    (out / "config.json").write_text(json.dumps(config))
+    assert train_dqn(DQNConfig.from_dict(config), synthetic_faces, out, resume=True, progress=False)["steps"] == 150
+
+
+def _edit_state(ckpt: Path, **changes) -> None:
+    state = json.loads((ckpt / "state.json").read_text())
+    state.update(changes)
+    (ckpt / "state.json").write_text(json.dumps(state))
+    _reseal(ckpt)  # past the checksums, as a hostile hand would
+
+
+@pytest.mark.parametrize("changes, message", [
+    ({"train_stats": "garbage"}, "train_stats='garbage' (expected null or a list of finite numbers)"),
+    ({"train_stats": [1.0, 2.0]}, "train_stats holds 2 numbers, expected 3"),
+    ({"n_updates": -3}, "n_updates=-3 (expected a count)"),
+    ({"exploration_rate": None}, "exploration_rate=None (expected a finite number)"),
+    ({"np_global": {"pos": "x"}}, "np_global="),
+    ({"env_rng": {"bit_generator": "PCG64", "state": 7}}, "env_rng is not a random-number state"),
+    ({"env_start": {"series": 999, "tilt": 0, "pan": 0}}, "env_start"),
+], ids=["stats-garbage", "stats-length", "count", "rate", "np-global", "env-rng", "env-start"])
+def test_damaged_state_fields_are_a_checkpoint_error_offering_the_intact_one(short_run, synthetic_faces, tmp_path,
+                                                                            changes, message):
+    out = _copy_run(short_run, tmp_path)
+    older, latest = list_checkpoints(out)
+    _edit_state(latest, **changes)
+    with pytest.raises(CheckpointError, match=re.escape(f"{latest / 'state.json'}: ") + ".*" + re.escape(message)
+                       + ".*" + re.escape(f"; {older} is intact: move {latest} away to resume from it")):
+        train_dqn(get_preset("smoke", **SHORT), synthetic_faces, out, resume=True, progress=False)

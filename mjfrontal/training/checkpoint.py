@@ -16,6 +16,7 @@ deleted, so a folder with its final name is complete.
 from __future__ import annotations
 
 import json
+import math
 import os
 import shutil
 import warnings
@@ -93,8 +94,10 @@ def _write_json(path: Path, data: dict) -> None:
     path.write_text(json.dumps(data, indent=1))
 
 
-def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int = 2) -> Path:
-    """Checkpoint ``model`` (a DoubleDQN between two env steps) under ``out_dir``; keep the newest ``keep``."""
+def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int = 2, data: dict | None = None) -> Path:
+    """Checkpoint ``model`` (a DoubleDQN between two env steps) under ``out_dir``; keep the newest ``keep``.
+    ``config``: the run's config; ``data``: its data sets' fingerprints (``FaceSet.fingerprint``), checked on
+    resume."""
     final = checkpoint_root(out_dir) / f"{PREFIX}{model.num_timesteps:07d}"
     tmp = new_folder(final)
 
@@ -130,6 +133,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
                       "param_groups": [{k: v for k, v in g.items() if k != "params"}
                                        for g in model.policy.optimizer.state_dict()["param_groups"]]},
         "config": config,
+        "data": data,
         "sealed": True,  # meta.json records every file's checksum
     }
     _write_json(tmp / "state.json", state)
@@ -171,19 +175,83 @@ def _hide(folder: Path) -> Path:
     return hidden
 
 
-def read_state(path: str | os.PathLike) -> dict:
-    path = Path(path)
+def _require_files(path: Path) -> None:
     missing = [name for name in FILES if not (path / name).is_file()]
     if missing:
         raise CheckpointError(f"checkpoint {path} is incomplete: missing {', '.join(missing)}")
+
+
+def read_state(path: str | os.PathLike) -> dict:
+    path = Path(path)
+    _require_files(path)
     try:
         state = json.loads((path / "state.json").read_text())
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise CheckpointError(f"{path / 'state.json'}: not valid JSON ({exc})") from exc
-    if state.get("version") != VERSION:
-        raise CheckpointError(f"{path / 'state.json'}: checkpoint version {state.get('version')!r}, "
-                              f"expected {VERSION}")
+    if not isinstance(state, dict) or state.get("version") != VERSION:
+        raise CheckpointError(f"{path / 'state.json'}: checkpoint version "
+                              f"{state.get('version') if isinstance(state, dict) else None!r}, expected {VERSION}")
+    bad = [f"{name}={state.get(name)!r} (expected {what})" for name, (ok, what) in STATE_FIELDS.items()
+           if not ok(state.get(name))]
+    if bad:
+        raise CheckpointError(f"{path / 'state.json'}: {', '.join(bad)}")
     return state
+
+
+def _count(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool) and v >= 0
+
+
+def _finite(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+
+
+def _fields(v, **checks) -> bool:
+    return isinstance(v, dict) and all(ok(v.get(name)) for name, ok in checks.items())
+
+
+# what a resume reads of state.json (RNG states are checked as they are set)
+STATE_FIELDS = {
+    **{name: (_count, "a count") for name in ("step", "num_timesteps", "n_updates", "n_calls", "episodes")},
+    **{name: (_finite, "a finite number") for name in ("exploration_rate", "progress_remaining")},
+    "train_stats": (lambda v: v is None or (isinstance(v, list) and all(map(_finite, v))),
+                    "null or a list of finite numbers"),
+    "np_global": (lambda v: _fields(v, pos=_count, has_gauss=_count, cached_gaussian=_finite),
+                  "pos, has_gauss and cached_gaussian"),
+    "env_rng": (lambda v: isinstance(v, dict), "a numpy bit generator's state"),
+    "action_space_rng": (lambda v: isinstance(v, dict), "a numpy bit generator's state"),
+    "env_start": (lambda v: v is None or _fields(v, series=_count, tilt=_is_int, pan=_is_int),
+                  "null or series, tilt and pan"),
+    "config": (lambda v: isinstance(v, dict), "the run's config"),
+    "data": (lambda v: v is None or isinstance(v, dict), "null or the data sets' fingerprints"),
+}
+
+
+def _is_int(v) -> bool:
+    return isinstance(v, int) and not isinstance(v, bool)
+
+
+def read_checkpoint(path: str | os.PathLike) -> dict:
+    """The state.json of the checkpoint ``path``, its files checked against meta.json and its fields against
+    what a resume reads; a :class:`CheckpointError` naming the file otherwise, offering the newest earlier
+    checkpoint that is intact."""
+    path = Path(path)
+    try:
+        return _read_verified(path)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{exc}{_offer_earlier(path)}") from None
+
+
+def _read_verified(path: Path) -> dict:
+    _require_files(path)
+    verify_checkpoint(path)
+    return read_state(path)
+
+
+def _offer_earlier(path: Path) -> str:
+    older = [p for p in list_checkpoints(path.parent.parent) if p.name < path.name]  # (step_ + 7 digits)
+    intact = [p for p in older if _intact(p)]
+    return f"; {intact[-1]} is intact: move {path} away to resume from it" if intact else ""
 
 
 def _load_tensors(path: Path) -> dict[str, torch.Tensor]:
@@ -231,13 +299,21 @@ def _restore_cache(model, arrays: dict, path: Path) -> None:
 
 def load_checkpoint(model, path: str | os.PathLike) -> dict:
     """Restore ``model`` (built from the same config) from the checkpoint folder ``path``; returns its state.
+    Anything that cannot be restored is a :class:`CheckpointError` naming the file (see
+    :func:`read_checkpoint`), offering the newest earlier checkpoint that is intact.
 
     The env starts a new episode: the one the uninterrupted run had just started when the checkpoint fell
     on an episode boundary, else a fresh one.
     """
     path = Path(path)
-    state = read_state(path)
-    verify_checkpoint(path, state)
+    try:
+        return _load(model, path)
+    except CheckpointError as exc:
+        raise CheckpointError(f"{exc}{_offer_earlier(path)}") from None
+
+
+def _load(model, path: Path) -> dict:
+    state = _read_verified(path)
     _restore_networks(model, path / "model.safetensors")
     _restore_optimizer(model.policy.optimizer, path / "optimizer.safetensors")
     arrays = _read_replay(path / "replay.npz")
@@ -246,31 +322,31 @@ def load_checkpoint(model, path: str | os.PathLike) -> dict:
     if hasattr(model, "invalidate_caches"):
         model.invalidate_caches()  # the folded weights are recomputed from the loaded ones, to the bit
     _restore_cache(model, arrays, path / "replay.npz")
-    if state.get("train_stats") is not None:
+    if state["train_stats"] is not None:
+        if len(state["train_stats"]) != model._stats.numel():
+            raise CheckpointError(f"{path / 'state.json'}: train_stats holds {len(state['train_stats'])} numbers, "
+                                  f"expected {model._stats.numel()}")
         model._stats[:] = torch.tensor(state["train_stats"])
     _restart_episode(model, state, path)
-    _restore_rngs(model, state, arrays)  # last: the env's reset spends the seed the model set
+    _restore_rngs(model, state, arrays, path)  # last: the env's reset spends the seed the model set
     return state
 
 
-def verify_checkpoint(path: Path, state: dict) -> None:
+def verify_checkpoint(path: Path) -> None:
     """Refuse a checkpoint whose files are not the bytes its meta.json recorded (flipped, truncated, edited,
-    added or removed), naming the file and offering the newest earlier checkpoint that is intact."""
-    if not state.get("sealed") and not (path / META).exists():
+    added or removed), naming the file."""
+    if not (path / META).exists() and not read_state(path).get("sealed"):
         return  # written before checkpoints recorded their checksums
     try:
         check(path, expect=FILES)
     except CacheDamaged as exc:
-        older = [p for p in list_checkpoints(path.parent.parent) if p.name < path.name]  # (step_ + 7 digits)
-        intact = [p for p in older if _intact(p)]
-        offer = f"; {intact[-1]} is intact: move {path} away to resume from it" if intact else ""
-        raise CheckpointError(f"damaged checkpoint: {exc}{offer}") from None
+        raise CheckpointError(f"damaged checkpoint: {exc}") from None
 
 
 def _intact(path: Path) -> bool:
     try:
-        return check(path, expect=FILES) is not None
-    except CacheDamaged:
+        return check(path, expect=FILES) is not None and read_state(path) is not None
+    except (CacheDamaged, CheckpointError):
         return False
 
 
@@ -340,14 +416,26 @@ def _restart_episode(model, state: dict, path: Path) -> None:
     else:
         warnings.warn(f"{path}: step {state['num_timesteps']} is inside an episode; the resumed run starts a new "
                       "one, so it will not repeat the uninterrupted run bit for bit (checkpoints fall on episode "
-                      "boundaries when --eval-every is a multiple of the episode length)", stacklevel=3)
-    model._last_obs = vec.reset()  # uses (and spends) the seed the model set; the RNG states come after
+                      "boundaries when --eval-every is a multiple of the episode length)", stacklevel=4)
+    try:
+        model._last_obs = vec.reset()  # uses (and spends) the seed the model set; the RNG states come after
+    except ValueError as exc:  # a start off the grid or of another set's series
+        raise CheckpointError(f"{path / 'state.json'}: env_start {state['env_start']} ({exc})") from None
     model._last_episode_starts = np.ones((vec.num_envs,), dtype=bool)
 
 
-def _restore_rngs(model, state: dict, arrays: dict) -> None:
+def _restore_rngs(model, state: dict, arrays: dict, path: Path) -> None:
     g = state["np_global"]
-    np.random.set_state(("MT19937", arrays["np_global_keys"], g["pos"], g["has_gauss"], g["cached_gaussian"]))
-    torch.set_rng_state(torch.from_numpy(arrays["torch_rng"]))
-    _base_env(model).np_random.bit_generator.state = state["env_rng"]
-    model.action_space.np_random.bit_generator.state = state["action_space_rng"]
+    for file, name, restore in (
+            ("replay.npz", "np_global_keys", lambda: np.random.set_state(
+                ("MT19937", arrays["np_global_keys"], g["pos"], g["has_gauss"], g["cached_gaussian"]))),
+            ("replay.npz", "torch_rng", lambda: torch.set_rng_state(torch.from_numpy(arrays["torch_rng"]))),
+            ("state.json", "env_rng", lambda: setattr(_base_env(model).np_random.bit_generator, "state",
+                                                      state["env_rng"])),
+            ("state.json", "action_space_rng", lambda: setattr(model.action_space.np_random.bit_generator, "state",
+                                                               state["action_space_rng"]))):
+        try:
+            restore()
+        except (KeyError, ValueError, TypeError, RuntimeError) as exc:
+            raise CheckpointError(f"{path / file}: {name} is not a random-number state ({type(exc).__name__}: "
+                                  f"{exc})") from None

@@ -2,6 +2,8 @@
 
 Run folder layout (``out_dir``):
   config.json                    the resolved DQNConfig
+  data.json                      the data sets' fingerprints (FaceSet.fingerprint: source, persons, SHA-256 of
+                                 the crops), as every checkpoint's state.json records them, checked on resume
   log.csv, tb/                   per-episode log and its TensorBoard scalars
   table3.csv                     one protocol evaluation per checkpoint (step 0 is the untrained "Initial")
   weights/step_XXXXXXX.safetensors  the Table I network at each checkpoint (see weights.py)
@@ -35,7 +37,8 @@ from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
 from ..agents.trunk import load_trunk, trunk_tensors
 from ..envs.frontal_shot import FrontalShotEnv
-from .checkpoint import latest_checkpoint, list_checkpoints, load_checkpoint, save_checkpoint
+from .checkpoint import (differences, latest_checkpoint, list_checkpoints, load_checkpoint, read_checkpoint,
+                         save_checkpoint)
 from .config import DQNConfig, check_freeze, torch_threads
 from .cycle import Evaluations
 from .logs import LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line
@@ -135,8 +138,8 @@ class Run:
     """The files of one training run and the checkpoint / evaluation / best-model bookkeeping."""
 
     def __init__(self, config: DQNConfig, faces, out_dir: Path, resume_step: int | None, progress: bool,
-                 real_faces=None):
-        self.config, self.out = config, out_dir
+                 real_faces=None, data: dict | None = None):
+        self.config, self.out, self.data = config, out_dir, data
         self.log = CsvTable(out_dir / "log.csv", LOG_FIELDS)
         self.table3 = CsvTable(out_dir / "table3.csv", TABLE3_FIELDS)
         tables = [self.log, self.table3]
@@ -171,7 +174,7 @@ class Run:
         step = model.num_timesteps
         if step == self.last_checkpoint:
             return
-        save_checkpoint(model, self.out, self.config.to_dict(), keep=self.config.keep_checkpoints)
+        save_checkpoint(model, self.out, self.config.to_dict(), keep=self.config.keep_checkpoints, data=self.data)
         self.last_checkpoint = step
         self._evaluate(model, step)
 
@@ -236,22 +239,47 @@ class Run:
         self.scalars.close()
 
 
-def _check_resumable(config: DQNConfig, out_dir: Path) -> DQNConfig:
+def _as_json(data: dict) -> dict:
+    return json.loads(json.dumps(data))
+
+
+def _check_resumable(config: DQNConfig, out_dir: Path, checkpoint: Path, data: dict) -> None:
+    """Refuse to resume ``out_dir`` from ``checkpoint`` with another config than the one it recorded (only
+    RESUMABLE_CHANGES may change, on the command line or in config.json) or on another data set, naming each
+    field that differs."""
     path = out_dir / "config.json"
     if not path.is_file():
         raise FileNotFoundError(f"cannot resume: no {path} (no run was started in {out_dir})")
-    saved = DQNConfig.from_dict(json.loads(path.read_text()))
-    changed = [f"{k}: {getattr(saved, k)!r} -> {getattr(config, k)!r}" for k in saved.to_dict()
-               if getattr(saved, k) != getattr(config, k) and k not in RESUMABLE_CHANGES]
-    if changed:
-        raise ValueError(f"cannot resume {out_dir} with a different config ({'; '.join(changed)}); "
-                         f"only {', '.join(RESUMABLE_CHANGES)} may change")
-    return saved
+    try:
+        saved = DQNConfig.from_dict(json.loads(path.read_text()))
+    except (ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"cannot resume: {path} is not a run's config ({exc})") from None
+    state = read_checkpoint(checkpoint)
+    recorded = state["config"]
+    for what, current in ((f"{path} (edited by hand?)", saved), ("this command's config", config)):
+        mine = _as_json(current.to_dict())
+        changed = [d for d in differences(recorded, {k: v for k, v in mine.items() if k in recorded})
+                   if d.split(":")[0] not in RESUMABLE_CHANGES]
+        if changed:
+            raise ValueError(f"cannot resume {out_dir}: {what} differs from the config its checkpoint "
+                             f"{checkpoint.name} recorded ({'; '.join(changed)}); only "
+                             f"{', '.join(RESUMABLE_CHANGES)} may change")
+    if state["data"] is None:
+        warnings.warn(f"{checkpoint}: written before checkpoints recorded their data set; resuming unchecked",
+                      RuntimeWarning, stacklevel=3)
+        return
+    changed = differences(state["data"], _as_json(data))
+    if any(not d.split(":")[0].endswith(".source") for d in changed):
+        raise ValueError(f"cannot resume {out_dir} on another data set than the one it was trained on "
+                         f"({'; '.join(changed)}): give it the same data (--dataset, --hpid), or start a new run")
+    if changed:  # the same images under another name (e.g. the same HPID copied elsewhere)
+        warnings.warn(f"resuming {out_dir} on the same images under another name ({'; '.join(changed)})",
+                      RuntimeWarning, stacklevel=3)
 
 
 # what a DQN run writes in its folder (trunk.safetensors, the main job's first stage, is not among them: kept)
-RUN_FILES = ("config.json", "log.csv", "table3.csv", "real_hpid.csv", "average.csv", "real_hpid_average.csv",
-             "best.safetensors")
+RUN_FILES = ("config.json", "data.json", "log.csv", "table3.csv", "real_hpid.csv", "average.csv",
+             "real_hpid_average.csv", "best.safetensors")
 RUN_FOLDERS = ("checkpoints", "weights", "tb")
 
 
@@ -279,13 +307,16 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     out_dir = Path(out_dir)
     config = config.resolved()
     check_freeze(config)
+    data = {"train": faces.fingerprint(), "real": None if real_faces is None else real_faces.fingerprint()}
     if resume:
-        _check_resumable(config, out_dir)
+        if not (out_dir / "config.json").is_file():
+            raise FileNotFoundError(f"cannot resume: no {out_dir / 'config.json'} (no run was started in {out_dir})")
         try:
             ckpt = latest_checkpoint(out_dir)
         except FileNotFoundError as exc:
             raise FileNotFoundError(f"{exc}: the run stopped before its first checkpoint; the same command "
                                     "without --resume starts it again") from None
+        _check_resumable(config, out_dir, ckpt, data)
     else:
         check_new_run(out_dir)
     if config.init_from:
@@ -296,6 +327,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     for stale in (out_dir / "weights").glob(".*tmp*"):  # a killed writer's file (atomic_write's, safetensors')
         stale.unlink(missing_ok=True)
     (out_dir / "config.json").write_text(json.dumps(config.to_dict(), indent=1))
+    (out_dir / "data.json").write_text(json.dumps(data, indent=1))
 
     started = time.perf_counter()
     with torch_threads(config.torch_threads), closing(make_env(config, faces)) as env:
@@ -309,7 +341,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
                 # of the fraction of the total done, rounds differently; take this run's, as if never stopped
                 model._update_current_progress_remaining(start_step, config.total_steps)
                 model.exploration_rate = model.exploration_schedule(model._current_progress_remaining)
-        run = Run(config, faces, out_dir, start_step, progress, real_faces)
+        run = Run(config, faces, out_dir, start_step, progress, real_faces, data)
         try:
             remaining = max(config.total_steps - model.num_timesteps, 0)
             model.learn(total_timesteps=remaining, callback=TrainingCallback(run, progress),
