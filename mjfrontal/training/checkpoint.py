@@ -220,15 +220,11 @@ STATE_FIELDS = {
                   "pos, has_gauss and cached_gaussian"),
     "env_rng": (lambda v: isinstance(v, dict), "a numpy bit generator's state"),
     "action_space_rng": (lambda v: isinstance(v, dict), "a numpy bit generator's state"),
-    "env_start": (lambda v: v is None or _fields(v, series=_count, tilt=_is_int, pan=_is_int),
+    "env_start": (lambda v: v is None or _fields(v, series=_count, tilt=_finite, pan=_finite),
                   "null or series, tilt and pan"),
     "config": (lambda v: isinstance(v, dict), "the run's config"),
     "data": (lambda v: v is None or isinstance(v, dict), "null or the data sets' fingerprints"),
 }
-
-
-def _is_int(v) -> bool:
-    return isinstance(v, int) and not isinstance(v, bool)
 
 
 def read_checkpoint(path: str | os.PathLike) -> dict:
