@@ -1,7 +1,8 @@
 """The main job's result does not depend on the machine's core count: its stages run on the config's pinned
 torch threads (DQNConfig.torch_threads), whatever the process's default. A short main job (the pose trunk
 fit, then the DQN on its frozen convolutions, as `mjfrontal train` runs the sim-to-real recipe) run in
-processes with 1 and 2 default threads gives the same tensors, bit for bit."""
+processes with 1 and 2 default threads gives the same tensors, bit for bit (the pose fit alone, unpinned,
+differs between 1 and 2 threads here)."""
 import os
 import subprocess
 import sys
@@ -20,7 +21,6 @@ import numpy as np, torch
 from mjfrontal.agents.pose import PoseConfig
 from mjfrontal.data import FaceSet
 from mjfrontal.training import get_preset
-from mjfrontal.training.config import torch_threads
 from mjfrontal.training.dqn import train_dqn
 from mjfrontal.training.trunk import pose_trunk
 
@@ -29,8 +29,8 @@ torch.set_num_threads(threads)  # the process's default, as a machine with that 
 faces = FaceSet(crops=crops, views=crops, source="4 procedural persons", train_persons=2)
 config = get_preset("smoke", select_on="test", freeze="convolutions", augment_shift=4, total_steps=200,
                     eval_every=200, eval_episodes=4)
-with torch_threads(config.resolved().torch_threads):  # as the main job runs its first stage
-    trunk = pose_trunk(faces, out + "/trunk.safetensors", PoseConfig(epochs=2, seed=config.seed), progress=False)
+trunk = pose_trunk(faces, out + "/trunk.safetensors", PoseConfig(epochs=2, seed=config.seed), progress=False,
+                   threads=config.resolved().torch_threads)  # as the main job runs its first stage
 train_dqn(config.replace(init_from=str(trunk)), faces, out, progress=False)
 assert torch.get_num_threads() == threads
 """

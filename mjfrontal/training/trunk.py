@@ -32,6 +32,7 @@ from ..agents.trunk import trunk_tensors
 from ..agents.weights import read_metadata
 from ..data.cache import CacheDamaged, check
 from .checkpoint import commit_folder, differences, new_folder
+from .config import torch_threads
 
 # 12 epochs over the set's train images; the main job's trunk ships as models/sim2real-pose.safetensors
 TRUNK_CONFIG = PoseConfig(epochs=12)
@@ -56,7 +57,7 @@ def list_epochs(folder: Path) -> list[Path]:
 
 
 def pose_trunk(faces, path: str | os.PathLike, config: PoseConfig = TRUNK_CONFIG, progress: bool = True,
-               resume: bool = True) -> Path:
+               resume: bool = True, threads: int = 1) -> Path:
     """The pose regressor of ``faces``' train split at ``path``: trained and written (atomically) if the file
     is not there yet, else the one there. A file found there is reused only if its metadata names this data
     set and this config (the seed included), and is checked readable and finite; anything else is refused,
@@ -65,7 +66,10 @@ def pose_trunk(faces, path: str | os.PathLike, config: PoseConfig = TRUNK_CONFIG
     The fit checkpoints every epoch (:func:`checkpoint_folder`); with ``resume`` a fit that was stopped goes
     on from its newest intact checkpoint and ends with the same tensors, bit for bit, as one never stopped (a
     damaged checkpoint is named in a warning and the one before it used). Checkpoints of another data set or
-    config are refused, naming what differs. Without ``resume`` they are removed and the fit starts again."""
+    config are refused, naming what differs. Without ``resume`` they are removed and the fit starts again.
+
+    ``threads``: the fit's torch threads (the main job passes the DQN's ``torch_threads``), set for the fit
+    and restored after: the trunk depends on it, never on the process's default or the machine's cores."""
     path = Path(path)
     folder = checkpoint_folder(path)
     expected = {"data": faces.source, "config": json.dumps(asdict(config))}
@@ -80,15 +84,16 @@ def pose_trunk(faces, path: str | os.PathLike, config: PoseConfig = TRUNK_CONFIG
         shutil.rmtree(folder, ignore_errors=True)  # left by a kill after the file was written
         return path
     record = {"data": faces.fingerprint(), "config": asdict(config)}
-    fit = PoseFit(faces, faces.splits()["train"], config)
-    if resume:
-        _resume(fit, folder, record)
-    else:
-        shutil.rmtree(folder, ignore_errors=True)
-    for _ in tqdm(range(fit.epoch, config.epochs), desc="pose regressor", unit="epoch", disable=not progress,
-                  initial=fit.epoch, total=config.epochs):
-        fit.run_epoch()
-        _save_epoch(fit, folder, record)
+    with torch_threads(threads):
+        fit = PoseFit(faces, faces.splits()["train"], config)
+        if resume:
+            _resume(fit, folder, record)
+        else:
+            shutil.rmtree(folder, ignore_errors=True)
+        for _ in tqdm(range(fit.epoch, config.epochs), desc="pose regressor", unit="epoch", disable=not progress,
+                      initial=fit.epoch, total=config.epochs):
+            fit.run_epoch()
+            _save_epoch(fit, folder, record)
     written = save_pose_net(fit.finish(), path, **expected)
     shutil.rmtree(folder, ignore_errors=True)
     return written
