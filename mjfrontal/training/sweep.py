@@ -42,7 +42,9 @@ def _trial(params: dict) -> None:
     if not done:
         faces = load_faces(hpid=params["hpid"], dataset=params["dataset"], cache_dir=params["cache_dir"],
                            progress=False)
-        train_dqn(config, faces, out, resume=(out / "config.json").exists(), progress=False)
+        from .checkpoint import list_checkpoints  # (a trial killed before its first checkpoint starts again)
+
+        train_dqn(config, faces, out, resume=bool(list_checkpoints(out)), progress=False)
     rows = CsvTable(table, TABLE3_FIELDS).rows()
     best = max((r for r in rows if r["step"] > 0), key=lambda r: r["train_reward"])
     tune.report({"best_" + k: v for k, v in best.items()})
