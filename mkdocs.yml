@@ -90,6 +90,7 @@ nav:
   - Training: training.md
   - Evaluation: evaluation.md
   - Beyond the paper: beyond.md
+  - Sweeps on a cluster: cluster.md
   - Sim-to-real:
       - The recipe: sim2real-recipe.md
       - Lab notes: sim2real.md
