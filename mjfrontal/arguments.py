@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import errno
 import math
+import re
 import signal
 import sys
 import threading
@@ -76,15 +78,33 @@ def stopped(exc: KeyboardInterrupt) -> tuple[str, int]:
     return name, 128 + int(getattr(signal, name, signal.SIGINT))
 
 
+# a write refused for room: no space left on the device, past the file size limit (ulimit -f), over the quota
+NO_ROOM = (errno.ENOSPC, errno.EFBIG, errno.EDQUOT)
+
+
+def no_room(exc: BaseException) -> bool:
+    """Whether ``exc`` is a write refused for room: an OSError, or safetensors' writer naming the OS error."""
+    if isinstance(exc, OSError):
+        return exc.errno in NO_ROOM
+    found = re.search(r"os error (\d+)", str(exc))
+    return type(exc).__name__ == "SafetensorError" and found is not None and int(found.group(1)) in NO_ROOM
+
+
 def run_command(work: Callable[[], int], prog: str, errors: tuple[type[BaseException], ...],
                 after_stop: Callable[[], str]) -> int:
-    """Run a command's ``work``: an expected error (``errors``) is one line naming ``prog`` and exit code 2;
-    Ctrl-C or SIGTERM one line saying what ``after_stop`` says (how to go on) and the shell's code for it."""
+    """Run a command's ``work``: an expected error (``errors``) is one line naming ``prog`` and exit code 2, and
+    so is a full disk, with what ``after_stop`` says; Ctrl-C or SIGTERM one line saying what ``after_stop``
+    says (how to go on) and the shell's code for it."""
     with sigterm_as_interrupt():
         try:
             return work()
         except errors as exc:
             print(f"{prog}: error: {exc}", file=sys.stderr)
+            return 2
+        except Exception as exc:
+            if not no_room(exc):
+                raise
+            print(f"{prog}: error: no room to write ({exc}); make room, then: {after_stop()}", file=sys.stderr)
             return 2
         except KeyboardInterrupt as exc:
             name, code = stopped(exc)
