@@ -6,7 +6,8 @@ A checkpoint is a folder ``checkpoints/step_XXXXXXX`` holding
   replay.npz              the replay buffer's filled entries, pos and full; the target-value cache and its
                           validity (DoubleDQN's target_cache) of those entries; numpy's global RNG keys; torch's
                           RNG state
-  state.json              step counters, exploration rate, the other RNG states, the env's start pose, config
+  state.json              step counters, exploration rate, the other RNG states, the env's start pose, config,
+                          the data sets' fingerprints (``FaceSet.fingerprint``); each field checked on resume
   meta.json               the size and SHA-256 of each of those files (``data.cache.seal``), checked on resume:
                           a damaged file is a CheckpointError naming it (checkpoints written before it had
                           none, and state.json says so: they resume unchecked)
