@@ -88,6 +88,7 @@ nav:
       - Procedural heads: procedural-heads.md
       - Data (HPID): data.md
       - Training: training.md
+      - Sweeps on a cluster: cluster.md
       - Evaluation: evaluation.md
       - Face detector: detector.md
       - Reproducing the paper: reproducing.md

@@ -258,14 +258,14 @@ def _check_out(recipe: Recipe, out: Path, resume: bool, stage_trunk: bool) -> No
 
 def _fit_trunk(recipe: Recipe, config, faces, out: Path, progress: bool) -> Path:
     """The recipe's first stage: the pose regressor of ``faces``' train split, seeded by the run's seed, on the
-    DQN's pinned torch threads (no result depends on the cores). Reused when the run folder has it."""
+    DQN's pinned torch threads (no result depends on the cores). Reused when the run folder has it, resumed
+    from its last epoch when a run was stopped in it."""
     from ..agents.pose import PoseConfig
-    from .config import torch_threads
     from .trunk import pose_trunk
 
     trunk_config = PoseConfig(**{**recipe.trunk, "seed": config.seed})
-    with torch_threads(config.resolved().torch_threads):
-        return pose_trunk(faces, out / TRUNK_FILE, trunk_config, progress=progress)
+    return pose_trunk(faces, out / TRUNK_FILE, trunk_config, progress=progress,
+                      threads=config.resolved().torch_threads)
 
 
 def _record(recipe: Recipe, seed: int | None, overrides: dict) -> dict[str, dict]:

@@ -43,6 +43,7 @@ def _trial(params: dict) -> None:
     """One Ray Tune trial: train (or resume, or read back) one seed of one recipe; reports its best row."""
     from ray import tune
 
+    from .checkpoint import list_checkpoints
     from .logs import CsvTable
     from .recipes import train
 
@@ -51,7 +52,7 @@ def _trial(params: dict) -> None:
     config = recipe.make_config(seed, **overrides)
     if not _finished(out, config.total_steps):
         train(recipe, seed=seed, out=out, hpid=params["hpid"], dataset=params["dataset"],
-              cache_dir=params["cache_dir"], resume=(out / "config.json").exists(), progress=False, **overrides)
+              cache_dir=params["cache_dir"], resume=bool(list_checkpoints(out)), progress=False, **overrides)
     rows = CsvTable(out / "table3.csv", TABLE3_FIELDS).rows()
     best = max((r for r in rows if r["step"] > 0), key=lambda r: r[f"{config.select_on}_reward"])
     tune.report({"best_" + k: v for k, v in best.items()})
