@@ -119,9 +119,9 @@ def test_box_raise_moves_the_box_up_by_a_share_of_its_height():
 
 
 def test_sim2real_set_holds_out_persons_with_their_own_randomised_copies(synthetic_faces, cache_dir):
-    from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
+    from mjfrontal.data.sim2real import Sim2RealSpec, sim2real_faces
 
-    recipe = Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1, held_out=2, held_out_sessions=1)
+    recipe = Sim2RealSpec(seeds=(0,), capture=Capture(), sessions=1, held_out=2, held_out_sessions=1)
     faces = sim2real_faces(recipe, cache_dir=cache_dir, workers=1, progress=False)
     split = faces.splits()
     assert len(split["train"]) == 2 * 26 and split["test"] == tuple(range(52, 60))
@@ -132,21 +132,21 @@ def test_sim2real_set_holds_out_persons_with_their_own_randomised_copies(synthet
     assert np.abs(held_copies - synthetic_faces.crops[26:]).mean() > 3.0  # the held-out persons' own copies
     again = sim2real_faces(recipe, cache_dir=cache_dir, workers=1, progress=False)
     assert np.array_equal(faces.crops, again.crops)
-    unrandomised = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1, held_out_sessions=0),
+    unrandomised = sim2real_faces(Sim2RealSpec(seeds=(0,), capture=Capture(), sessions=1, held_out_sessions=0),
                                   cache_dir=cache_dir, workers=1, progress=False)
     assert np.array_equal(unrandomised.crops, faces.crops[:56])
     with pytest.raises(ValueError, match="held_out_sessions"):
-        Sim2RealRecipe(held_out_sessions=-1)
+        Sim2RealSpec(held_out_sessions=-1)
     with pytest.raises(ValueError, match="held_out"):
-        Sim2RealRecipe(held_out=15)
+        Sim2RealSpec(held_out=15)
 
 
 def test_the_main_jobs_set_is_the_documented_recipe():
     """What docs/sim2real.md says the main job trains on: the calibrated geometry, a randomised studio per
     series on textured skin, 8 kornia sessions, 2 held-out persons of each of 3 exports."""
-    from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY, Sim2RealRecipe
+    from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY, Sim2RealSpec
 
-    recipe = Sim2RealRecipe()
+    recipe = Sim2RealSpec()
     assert (recipe.seeds, recipe.sessions, recipe.held_out, recipe.held_out_sessions) == ((0, 1, 2), 8, 2, 2)
     assert SIM2REAL_GEOMETRY == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
     assert recipe.capture == SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09,

@@ -7,7 +7,7 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
-from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
+from mjfrontal.data.sim2real import Sim2RealSpec, sim2real_faces
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
 from mjfrontal.agents.pose import PoseConfig
@@ -54,7 +54,7 @@ def test_a_configured_hpid_never_switches_the_main_job(monkeypatch, tmp_path):
 
 
 def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, cache_dir, billboard_faces):
-    faces = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+    faces = sim2real_faces(Sim2RealSpec(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
                            workers=1, progress=False)
     config = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10)
     # the procedural billboard stands in for the real HPID here: a second set, scored only
@@ -78,7 +78,7 @@ def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, 
 
 
 def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_dir):
-    faces = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+    faces = sim2real_faces(Sim2RealSpec(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
                            workers=1, progress=False)
     path = pose_trunk(faces, tmp_path / "trunk.safetensors", PoseConfig(epochs=1), progress=False)
     written = path.read_bytes()
@@ -86,7 +86,7 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
     # a trunk fit with another seed, or on another set, is refused, naming what differs
     with pytest.raises(ValueError, match="trunk.safetensors was fit with another config.*\"seed\": 5"):
         pose_trunk(faces, path, PoseConfig(epochs=1, seed=5), progress=False)
-    other = sim2real_faces(Sim2RealRecipe(seeds=(1,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+    other = sim2real_faces(Sim2RealSpec(seeds=(1,), capture=Capture(), sessions=1), cache_dir=cache_dir,
                            workers=1, progress=False)
     with pytest.raises(ValueError, match="trunk.safetensors was fit with another data"):
         pose_trunk(other, path, PoseConfig(epochs=1), progress=False)
@@ -103,7 +103,7 @@ def test_the_recipes_pose_trunk_is_fit_once_and_starts_the_dqn(tmp_path, cache_d
 
 
 def test_the_checkpoints_average_is_scored_and_kept_when_it_does_as_well(tmp_path, cache_dir, billboard_faces):
-    faces = sim2real_faces(Sim2RealRecipe(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
+    faces = sim2real_faces(Sim2RealSpec(seeds=(0,), capture=Capture(), sessions=1), cache_dir=cache_dir,
                            workers=1, progress=False)
     config = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10, average=True)
     out = tmp_path / "run"

@@ -1,8 +1,8 @@
 """The sim-to-real training set: many procedural persons, a calibrated capture, randomised sessions.
 
-``sim2real_faces(recipe)`` is what an agent meant for real faces trains on with no real image: the persons of
-several procedural exports photographed with ``recipe.capture`` (see the README's Sim-to-real section for what
-was calibrated and on what), each training series followed by ``recipe.sessions`` kornia-randomised copies
+``sim2real_faces(spec)`` is what an agent meant for real faces trains on with no real image: the persons of
+several procedural exports photographed with ``spec.capture`` (see the README's Sim-to-real section for what
+was calibrated and on what), each training series followed by ``spec.sessions`` kornia-randomised copies
 (:mod:`mjfrontal.data.kornia_sessions`). The last ``held_out`` persons of every export are kept apart as the set's
 test split, each series followed by ``held_out_sessions`` randomised copies of its own (other draws than the
 training copies'): that is where a run selects its checkpoint, so no real pixel enters training or model
@@ -24,14 +24,16 @@ from .synthetic.dataset import PERSONS, load_synthetic
 # marker they look at, and the HPID's face box sits further towards the back of the head at profile, and
 # higher on the head, than the box round our face points. Each series is shot in its own randomised studio
 # (lamps, wall) on procedural skin and hair textures. The landmark geometry of rule 24-1 (head_pitch=14,
-# box_raise=0.06, box_scale=0.95) was not adopted by its rule: docs/sim2real-recipe.md.
+# box_raise=0.06, box_scale=0.95) was not adopted by its rule: docs/sim2real-spec.md.
 SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
 RULE_24_1_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=14.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
 SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, random_studio=True, texture=1.0)
 
 
 @dataclass(frozen=True)
-class Sim2RealRecipe:
+class Sim2RealSpec:
+    """How the sim-to-real set is made (a data set's specification; a training run's is a recipe,
+    :mod:`mjfrontal.training.recipes`)."""
     seeds: tuple[int, ...] = (0, 1, 2)  # procedural exports, PERSONS persons each
     capture: Capture = field(default_factory=lambda: SIM2REAL_CAPTURE)
     sessions: int = 8  # randomised copies of every training series
@@ -44,33 +46,33 @@ class Sim2RealRecipe:
     def __post_init__(self):
         object.__setattr__(self, "seeds", tuple(self.seeds))
         if not self.seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.seeds):
-            raise ValueError(f"Sim2RealRecipe.seeds must be ints >= 0, got {self.seeds!r}")
+            raise ValueError(f"Sim2RealSpec.seeds must be ints >= 0, got {self.seeds!r}")
         if isinstance(self.held_out, bool) or not isinstance(self.held_out, int) \
                 or not 1 <= self.held_out < PERSONS:
-            raise ValueError(f"Sim2RealRecipe.held_out must be an int in [1, {PERSONS - 1}], got {self.held_out!r}")
+            raise ValueError(f"Sim2RealSpec.held_out must be an int in [1, {PERSONS - 1}], got {self.held_out!r}")
         for name in ("sessions", "held_out_sessions"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-                raise ValueError(f"Sim2RealRecipe.{name} must be an int >= 0, got {value!r}")
+                raise ValueError(f"Sim2RealSpec.{name} must be an int >= 0, got {value!r}")
 
 
-def sim2real_faces(recipe: Sim2RealRecipe = Sim2RealRecipe(), cache_dir=None, workers: int = 2,
+def sim2real_faces(spec: Sim2RealSpec = Sim2RealSpec(), cache_dir=None, workers: int = 2,
                    progress: bool = True) -> FaceSet:
     """The training persons (originals, then the randomised copies), then the held-out persons."""
-    exports = [load_synthetic(seed=s, capture=recipe.capture, cache_dir=cache_dir, workers=workers,
-                              progress=progress) for s in recipe.seeds]
-    cut = SERIES_PER_PERSON * (PERSONS - recipe.held_out)
+    exports = [load_synthetic(seed=s, capture=spec.capture, cache_dir=cache_dir, workers=workers,
+                              progress=progress) for s in spec.seeds]
+    cut = SERIES_PER_PERSON * (PERSONS - spec.held_out)
     train = np.concatenate([np.asarray(e.crops[:cut]) for e in exports])
     held_out = np.concatenate([np.asarray(e.crops[cut:]) for e in exports])
     pooled = FaceSet(crops=train, views=train, source=" + ".join(e.source for e in exports))
-    if recipe.sessions:
-        pooled = kornia_sessions(pooled, tuple(range(pooled.n_series)), recipe.sessions, recipe.strength,
+    if spec.sessions:
+        pooled = kornia_sessions(pooled, tuple(range(pooled.n_series)), spec.sessions, spec.strength,
                                   progress=progress)
-    if recipe.held_out_sessions:  # seed 1: other draws than the training copies' (seed 0)
+    if spec.held_out_sessions:  # seed 1: other draws than the training copies' (seed 0)
         held = FaceSet(crops=held_out, views=held_out, source="held out")
-        held_out = kornia_sessions(held, tuple(range(held.n_series)), recipe.held_out_sessions, recipe.strength,
+        held_out = kornia_sessions(held, tuple(range(held.n_series)), spec.held_out_sessions, spec.strength,
                                     seed=1, progress=progress).crops
     crops = np.concatenate([pooled.crops, held_out])
     return FaceSet(crops=crops, views=crops, train_persons=pooled.n_series // SERIES_PER_PERSON,
-                   source=f"sim-to-real set: {pooled.source}; held out: the last {recipe.held_out} persons "
-                          f"of each export, with {recipe.held_out_sessions} randomised copies")
+                   source=f"sim-to-real set: {pooled.source}; held out: the last {spec.held_out} persons "
+                          f"of each export, with {spec.held_out_sessions} randomised copies")

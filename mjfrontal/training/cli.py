@@ -16,7 +16,7 @@ from ..data.sources import DATASETS
 from ..envs.backends import BACKENDS
 from ..envs.reward import VARIANTS
 from ..fields import Rule
-from .recipes import RECIPES, default_out, get_recipe, recorded_recipe, train
+from .recipes import RECIPES, Recipe, default_out, get_recipe, recorded_recipe, train
 
 DESCRIPTION = ("Train a recipe (mjfrontal.training.recipes): its data set, its config and its stages. The "
                "default, sim2real, is the main job: a pose trunk, then the paper's DQN, on the sim-to-real set "
@@ -134,16 +134,21 @@ def build_parser(prog: str | None = None, default_recipe: str = "sim2real") -> a
     return add_arguments(argparse.ArgumentParser(prog=prog, description=DESCRIPTION), default_recipe)
 
 
-def recipe_name(args: argparse.Namespace) -> str:
-    """The recipe the command runs: --recipe; on --resume the run folder's own; else the command's default."""
+def recipe_of(args: argparse.Namespace) -> tuple[Recipe, int | None, dict]:
+    """The recipe the command runs, with the seed and config fields a run was started with: --recipe; on
+    --resume without one, the run folder's own (its recipe.json, read here, once); else the command's default."""
     if args.recipe is None and args.resume and args.out and (record := recorded_recipe(args.out)):
-        return record["recipe"].name
-    return args.recipe or args.default_recipe
+        return record["recipe"], record["seed"], record["overrides"]
+    return get_recipe(args.recipe or args.default_recipe), None, {}
 
 
-def overrides_of(args: argparse.Namespace) -> dict:
+def recipe_name(args: argparse.Namespace) -> str:
+    return recipe_of(args)[0].name
+
+
+def overrides_of(args: argparse.Namespace, recipe: Recipe | None = None) -> dict:
     """The config fields the flags set, each checked to be a field of the recipe's algorithm."""
-    recipe = get_recipe(recipe_name(args))
+    recipe = recipe or recipe_of(args)[0]
     given = given_fields(args)
     foreign = sorted(set(given) - {f.name for f in dataclasses.fields(config_classes()[recipe.algorithm])})
     if foreign:
@@ -153,10 +158,10 @@ def overrides_of(args: argparse.Namespace) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    recorded = args.resume and args.recipe is None and args.out and recorded_recipe(args.out)
-    summary = train(None if recorded else recipe_name(args), seed=args.seed,
-                    out=args.out, hpid=args.hpid, dataset=args.dataset, cache_dir=args.cache_dir,
-                    resume=args.resume, progress=args.progress, **overrides_of(args))
+    recipe, seed, started_with = recipe_of(args)
+    summary = train(recipe, seed=seed if args.seed is None else args.seed, out=args.out, hpid=args.hpid,
+                    dataset=args.dataset, cache_dir=args.cache_dir, resume=args.resume, progress=args.progress,
+                    **{**started_with, **overrides_of(args, recipe)})
     if "steps" not in summary:  # a pose regressor
         print(f"wrote {summary['path']}", file=sys.stderr)
         return 0
@@ -176,7 +181,7 @@ def how_to_go_on(args: argparse.Namespace, command: str, argv: list[str]) -> str
     checkpoint yet, that the same command starts it again."""
     from .checkpoint import list_checkpoints
 
-    recipe = get_recipe(recipe_name(args))
+    recipe = recipe_of(args)[0]
     out = args.out or default_out(recipe)
     if recipe.algorithm != "dqn" or not list_checkpoints(out):
         return f"{out} has no checkpoint yet: the same command starts the run again"
