@@ -593,6 +593,8 @@ NAN, INF = float("nan"), float("inf")
     ("total_steps", NAN, "an integer >= 1"), ("batch_size", 2.5, "an integer >= 1"),
     ("learning_starts", -1, "an integer >= 0"), ("seed", -1, "an integer in [0, 4294967295]"),
     ("torch_threads", 0, "an integer >= 1"), ("learning_rate", "1e-4", "a finite number > 0"),
+    ("bf16", 1, "True, False or None for auto"), ("native", "auto", "True, False or None for auto"),
+    ("td_thread", None, "True or False"),
 ])
 def test_dqn_config_refuses_bad_numbers(field, value, expected):
     message = f"invalid DQN config: {field}={value!r} (expected {expected})"

@@ -66,6 +66,8 @@ def test_native_refuses_what_it_does_not_run(synthetic_faces):
     try:
         with pytest.raises(ValueError, match="native needs fused and target_cache"):
             make_model(config, env)
+        with pytest.raises(ValueError, match=r"native must be True or False, got None \(DQNConfig.resolved\(\)"):
+            make_model(config.replace(native=None), env)  # the auto setting is the config's to decide
         model = make_model(config.replace(fused=True), env)
         model.q_net.features_extractor.blocks[1][0].stride = (2, 2)
         with pytest.raises(ValueError, match="Table I's network"):

@@ -213,7 +213,7 @@ def test_replay_npz_holds_only_the_filled_entries(synthetic_faces, tmp_path):
     ckpt = list_checkpoints(tmp_path)[-1]
     env = make_env(config, synthetic_faces)
     try:
-        model = make_model(config, env)
+        model = make_model(config.resolved(), env)
         capacity = model.replay_buffer.buffer_size
         assert capacity == 5000
         with np.load(ckpt / "replay.npz", allow_pickle=False) as data:

@@ -4,7 +4,7 @@ checksum is recorded and checked before each load (a damaged library is built ag
 
 It runs the same ATen ops and kernels as the Python fused path, in the same order (the tests hold it to the
 bit), with the double-Q target and the upper convs' weight gradients on a C++ worker thread. ``available()``
-says whether it built; FastDoubleDQN falls back to the Python path when it did not. Building it needs ninja
+says whether it built; DQNConfig.resolved() picks the Python path when it did not. Building it needs ninja
 (``pip install 'mjfrontal[accel]'``) besides the compiler.
 """
 from __future__ import annotations

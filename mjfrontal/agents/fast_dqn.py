@@ -23,7 +23,7 @@ from stable_baselines3 import DQN
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
 from stable_baselines3.dqn.policies import CnnPolicy
 
-from ..accel import cpp_update, kernels, native_default
+from ..accel import cpp_update, kernels
 from ..accel.backward import ConvBlocksTraining, DenseTraining
 from ..accel.optim import FusedRMSprop
 from .dqn import DoubleDQN
@@ -102,14 +102,21 @@ class FastDoubleDQN(DoubleDQN):
     ``td_thread``: the next-state evaluation (the double-Q target) runs on a second thread while the main
     thread runs the training forward: they read the same weights, so the target is the same as in order.
     ``native``: with ``fused`` and ``target_cache``, each update is one C++ call (:mod:`mjfrontal.accel.cpp_update`,
-    the same ops and kernels to the bit, its own worker thread for ``td_thread``); None: where it builds.
-    ``fused`` or ``native`` asked for where their C++ code does not build is an error naming what to install.
+    the same ops and kernels to the bit, its own worker thread for ``td_thread``).
+    Each flag is True or False: :meth:`DQNConfig.resolved <mjfrontal.training.config.DQNConfig.resolved>` decides
+    the automatic ones. ``fused`` or ``native`` asked for where their C++ code does not build is an error naming
+    what to install.
     """
 
     policy_aliases = {**DQN.policy_aliases, "CnnPolicy": FastCnnPolicy}
 
     def __init__(self, *args, bf16: bool = False, target_cache: bool = False, fused: bool = False,
-                 td_thread: bool = False, native: bool | None = None, augment=None, **kwargs):
+                 td_thread: bool = False, native: bool = False, augment=None, **kwargs):
+        flags = {"bf16": bf16, "target_cache": target_cache, "fused": fused, "td_thread": td_thread, "native": native}
+        for name, value in flags.items():
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be True or False, got {value!r} (DQNConfig.resolved() decides the "
+                                 "automatic settings)")
         self.bf16, self.target_cache, self.fused, self.native = bf16, target_cache, fused, native
         self.augment = augment  # SVEA: applied to the online estimate's observations only (agents.augment)
         self._td_pool = _TorchThreadPool() if td_thread else None
@@ -132,8 +139,6 @@ class FastDoubleDQN(DoubleDQN):
             self._conv_training = ConvBlocksTraining(extractor.blocks, extractor.dtype, s2d=True)
             self._dense_training = DenseTraining([*extractor.hidden, *self.q_net.q_net])
         plain_buffer = self._vec_normalize_env is None and not self.replay_buffer.optimize_memory_usage
-        if self.native is None:
-            self.native = plain_buffer and self.augment is None and native_default(self.fused, self.target_cache)
         if self.native and self.augment is not None:
             raise ValueError("native (the update as one C++ call) does not augment: use native=False with augment")
         if self.native and not (self.fused and self.target_cache and plain_buffer):

@@ -33,6 +33,9 @@ NUMBER_RULES = {
     "gamma": DISCOUNT, "seed": SEED, "eval_seed": SEED,
 }
 
+# The speed settings None leaves to resolved(), the one place they are decided for this machine.
+AUTO_FLAGS = ("bf16", "target_cache", "fused", "native")
+
 
 @dataclass(frozen=True)
 class DQNConfig:
@@ -131,8 +134,12 @@ class DQNConfig:
             bad.append(f"freeze={self.freeze!r} with fused or native (a frozen part runs unfused)")
         if self.init_from is not None and not isinstance(self.init_from, str):
             bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
-        if not isinstance(self.average, bool):
-            bad.append(f"average={self.average!r} (expected True or False)")
+        for name in ("average", "td_thread"):
+            if not isinstance(getattr(self, name), bool):
+                bad.append(f"{name}={getattr(self, name)!r} (expected True or False)")
+        for name in AUTO_FLAGS:
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
+                bad.append(f"{name}={getattr(self, name)!r} (expected True, False or None for auto)")
         if self.select_on not in ("train", "test"):
             bad.append(f"select_on={self.select_on!r} (expected 'train' or 'test')")
         if bad:
@@ -152,7 +159,8 @@ class DQNConfig:
         return dataclasses.replace(self, **changes)
 
     def resolved(self) -> "DQNConfig":
-        """The config with the auto settings decided for this machine."""
+        """The config with the auto settings (None) decided for this machine: the only place they are decided.
+        FastDoubleDQN takes the resolved flags as they are."""
         resolved = self.replace(
             bf16=bf16_supported() if self.bf16 is None else self.bf16,
             torch_threads=self.torch_threads or 1,

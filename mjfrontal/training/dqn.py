@@ -71,8 +71,8 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
         exploration_initial_eps=config.exploration_initial_eps, exploration_final_eps=config.exploration_final_eps,
         max_grad_norm=math.inf if config.max_grad_norm is None else config.max_grad_norm,
         policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
-        bf16=bool(config.bf16), target_cache=bool(config.target_cache), fused=bool(config.fused),
-        td_thread=config.td_thread, native=config.native, huber_delta=config.huber_delta,
+        bf16=config.bf16, target_cache=config.target_cache, fused=config.fused, td_thread=config.td_thread,
+        native=config.native, huber_delta=config.huber_delta,
         augment=RandomShift(config.augment_shift) if config.augment_shift else None)
     for module in model.policy.modules():
         if isinstance(module, nn.BatchNorm2d):
