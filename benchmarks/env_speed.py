@@ -31,6 +31,7 @@ import argparse
 import dataclasses
 import os
 import time
+from functools import partial
 
 import gymnasium as gym
 import mujoco
@@ -236,7 +237,7 @@ def vector_rows(envs: dict, billboard, live, steps: int, cores: set, repeats: in
     for space, (cls, actions) in envs.items():
         for what, f in (("billboard", billboard), ("live heads", live)):
             kwargs = {"faces": f, "backend": "mujoco"}
-            best = best_rates({"1": EnvRun(lambda: cls(**kwargs), actions[:steps]),
+            best = best_rates({"1": EnvRun(partial(cls, **kwargs), actions[:steps]),
                                "n": VectorRun(ids[space], kwargs, actions[:steps], n, cores)}, repeats)
             print(f"{space + ', ' + what:46s} {best['1']:13,.1f} {best['n']:14,.1f} {best['n'] / best['1']:7.2f}x")
 
@@ -274,19 +275,19 @@ def main():
             "discrete, lookup backend": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="lookup"),
                                                  discrete, k)}
     for space, (cls, actions) in envs.items():  # each space's flown rows take turns (best_rates)
-        runs = {f"{space}, physics limit": PhysicsLimit(lambda: cls(faces=billboard, backend="mujoco"), actions)}
+        runs = {f"{space}, physics limit": PhysicsLimit(partial(cls, faces=billboard, backend="mujoco"), actions)}
         for what, f in (("billboard", billboard), ("live heads", live)):
-            runs[f"{space}, {what} (mujoco)"] = EnvRun(lambda: cls(faces=f, backend="mujoco"), actions)
+            runs[f"{space}, {what} (mujoco)"] = EnvRun(partial(cls, faces=f, backend="mujoco"), actions)
             if f is live:  # the v0 ids' live heads: the full mesh
                 runs[f"{space}, live heads (mujoco), full detail (v0)"] = EnvRun(
-                    lambda: cls(faces=f, backend="mujoco", head_detail="full"), actions)
+                    partial(cls, faces=f, backend="mujoco", head_detail="full"), actions)
             if args.python_flight:
-                runs[f"{space}, {what} (mujoco), Python flight"] = EnvRun(lambda: cls(faces=f, backend="mujoco"),
+                runs[f"{space}, {what} (mujoco), Python flight"] = EnvRun(partial(cls, faces=f, backend="mujoco"),
                                                                           actions, native=False)
         rows.update(best_rates(runs, k))
     for space, (cls, actions) in envs.items() if nd else ():
         for what, f in (("billboard", billboard), ("live heads", live)):
-            rows[f"{space}, {what}, detector"] = env_rate(lambda: cls(faces=f, backend="mujoco", crop="detector"),
+            rows[f"{space}, {what}, detector"] = env_rate(partial(cls, faces=f, backend="mujoco", crop="detector"),
                                                           actions[:nd], k)
     base = rows["minimal replay (authors' simulator)"]
     print(f"{'env':46s} {'steps/s/core':>13s} {'vs replay':>10s} {'vs billboard':>13s} {'vs physics':>11s} "

@@ -41,7 +41,7 @@ def best_ms(run, n: int, repeats: int) -> float:
 def poses(n: int, n_series: int) -> list[tuple[int, float, float]]:
     rng = np.random.default_rng(0)
     return [(int(s), float(t), float(p)) for s, t, p in zip(rng.integers(0, n_series, n), rng.uniform(*TILT_RANGE, n),
-                                                            rng.uniform(*PAN_RANGE, n))]
+                                                            rng.uniform(*PAN_RANGE, n), strict=True)]
 
 
 def walk(n: int) -> list[tuple[float, float]]:

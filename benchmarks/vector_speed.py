@@ -5,6 +5,7 @@ for 1, 2 and 4 workers on this machine, in one run.
 """
 import argparse
 import time
+from functools import partial
 
 import numpy as np
 from stable_baselines3.common.vec_env import SubprocVecEnv
@@ -17,6 +18,10 @@ def make(env_id: str, hpid, cache_dir):
         import mjfrontal  # noqa: F401  (registers the ids in the worker)
         return gym.make(env_id, hpid=hpid, cache_dir=cache_dir, backend="mujoco")
     return thunk
+
+
+def _uniform_actions(rng, n: int) -> np.ndarray:
+    return rng.uniform(-1, 1, (n, 2)).astype(np.float32)
 
 
 def main():
@@ -34,8 +39,10 @@ def main():
             venv.reset()
             rng = np.random.default_rng(0)
             space = venv.action_space
-            sample = (lambda: rng.integers(0, space.n, n)) if hasattr(space, "n") else \
-                (lambda: rng.uniform(-1, 1, (n, 2)).astype(np.float32))
+            if hasattr(space, "n"):
+                sample = partial(rng.integers, 0, space.n, n)
+            else:
+                sample = partial(_uniform_actions, rng, n)
             for _ in range(20):
                 venv.step(sample())  # warm-up
             t = time.perf_counter()

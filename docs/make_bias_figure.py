@@ -5,6 +5,7 @@ tilt-bias fix of rule 24-1 (docs/sim2real-recipe.md): ``docs/sim2real_bias.png``
         --after runs/s2r-seed1/best.safetensors
 """
 import argparse
+from itertools import pairwise
 from pathlib import Path
 
 import matplotlib
@@ -42,8 +43,8 @@ def main() -> None:
     runs = [("before (shipped sim2real-dqn)", finals(args.before, faces), "tab:red"),
             ("after (rule 24-1, seed 1)", finals(args.after, faces), "tab:blue")]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
-    for k, (ax, grid, name) in enumerate(zip(axes, (TILTS, PANS), ("tilt", "pan"))):
-        edges = np.array([grid[0] - 7.5] + [(a + b) / 2 for a, b in zip(grid, grid[1:])] + [grid[-1] + 7.5])
+    for k, (ax, grid, name) in enumerate(zip(axes, (TILTS, PANS), ("tilt", "pan"), strict=True)):
+        edges = np.array([grid[0] - 7.5] + [(a + b) / 2 for a, b in pairwise(grid)] + [grid[-1] + 7.5])
         for label, both, colour in runs:
             final = both[:, k]
             counts, _ = np.histogram(final, edges)

@@ -22,9 +22,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjfrontal.data.detected import hpid_detections  # noqa: E402
-from mjfrontal.data.sources import layout_folder  # noqa: E402
 from mjfrontal.data.detector import BOX_SCALE  # noqa: E402
 from mjfrontal.data.grid import PANS, POSES  # noqa: E402
+from mjfrontal.data.sources import layout_folder  # noqa: E402
 from mjfrontal.data.synthetic.dataset import load_synthetic  # noqa: E402
 
 DOCS = Path(__file__).resolve().parent
@@ -81,7 +81,7 @@ def main(argv=None) -> int:
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), constrained_layout=True)
     for ax, (name, det) in zip(axes, (("real HPID, 15 persons x 2 series", real),
-                                     ("procedural heads, 15 x 2 (the HPID-layout export)", synthetic))):
+                                     ("procedural heads, 15 x 2 (the HPID-layout export)", synthetic)), strict=True):
         im = heat(ax, per_pose(det.found.astype(float)), f"{name}: {100 * det.found.mean():.0f}% found",
                   "viridis", 0, 1, lambda v: f"{v:.2f}")
     fig.colorbar(im, ax=axes, shrink=0.8, label="detection rate")
@@ -96,7 +96,7 @@ def main(argv=None) -> int:
             (per_pose(err["dx"], np.nanmedian), "centre offset x (+: right), median", "coolwarm", -0.3, 0.3,
              lambda v: f"{v:+.2f}"),
             (per_pose(err["size"], np.nanmedian), "size / annotated size, median", "viridis", 0.8, 1.8,
-             lambda v: f"{v:.2f}"))):
+             lambda v: f"{v:.2f}")), strict=True):
         fig.colorbar(heat(ax, grid, title, cmap, lo, hi, fmt), ax=ax, shrink=0.8)
     fig.suptitle(f"the detector's box against the HPID annotation, per pose (frames with a box; the crop scales "
                  f"it by {BOX_SCALE})", fontsize=10)

@@ -6,13 +6,12 @@ import argparse
 from pathlib import Path
 
 import cv2
+import mujoco  # noqa: E402
 import numpy as np
 
 from mjfrontal.data import PANS, TILTS, load_faces  # mjfrontal first: it sets MUJOCO_GL before mujoco loads
 from mjfrontal.envs import FrontalShotEnv
 from mjfrontal.sim.orbit import pose_to_position
-
-import mujoco  # noqa: E402
 
 OUT = Path(__file__).resolve().parent
 

@@ -67,11 +67,11 @@ def pose_figure(real, nets: dict[str, str], out: str, reveal_test: bool = False)
     fig, axes = plt.subplots(1, 2, figsize=(9, 4.2))
     for label, path in nets.items():
         pred = predict(load_pose_net(path), images)
-        for k, (ax, values) in enumerate(zip(axes, (TILTS, PANS))):
+        for k, (ax, values) in enumerate(zip(axes, (TILTS, PANS), strict=True)):
             means = [pred[truth[:, k] == v, k].mean() for v in values]
             mae = np.abs(pred[:, k] - truth[:, k]).mean()
             ax.plot(values, means, "o-", label=f"{label} (MAE {mae:.1f}°)")
-    for ax, name, values in zip(axes, ("tilt", "pan"), (TILTS, PANS)):
+    for ax, name, values in zip(axes, ("tilt", "pan"), (TILTS, PANS), strict=True):
         ax.plot(values, values, "k--", lw=1, label="perfect")
         ax.set(xlabel=f"true {name} (°)", ylabel=f"mean predicted {name} (°)",
                title=f"{name}, {who}")

@@ -7,12 +7,11 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .arguments import SEED_MAX, TargetAction, count, non_negative, seed  # noqa: F401  (re-exported)
-from .arguments import run_command
+from .arguments import SEED_MAX, TargetAction, count, non_negative, run_command, seed  # noqa: F401  (re-exported)
+from .data.crops import CROPS, FALLBACKS
 from .data.sources import DATASETS
 from .envs.backends import BACKENDS
 from .evaluation.protocol import PAPER_EPISODES, PAPER_SEED, PAPER_STEPS
-from .data.crops import CROPS, FALLBACKS
 from .extras import MissingExtraError
 from .files import atomic_write, check_output, check_output_dir
 
@@ -76,12 +75,12 @@ def _dataset_report(faces, splits: list[str], train_persons: int | None) -> dict
 
 
 def _evaluate(args: argparse.Namespace) -> int:
+    import torch
+
     from .agents import make_agent
     from .data import load_faces
     from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
     from .evaluation import as_dicts, bias_table, evaluate, markdown_table
-
-    import torch
 
     out = check_output(args.json, "--json")  # before the evaluation, not after it
     torch.set_num_threads(1)  # one observation at a time: a single thread is fastest and leaves the rest free
@@ -119,8 +118,8 @@ def _evaluate_crop(args: argparse.Namespace, faces, splits: dict) -> tuple:
     if args.backend == "mujoco":
         return faces, {"crop": "detector", "fallback": args.fallback}, {"crop": "detector", "fallback": args.fallback}
     from .data.detected import hpid_detections, report
-    from .data.sources import layout_folder
     from .data.hpid import load_hpid
+    from .data.sources import layout_folder
 
     root = layout_folder(faces, args.cache_dir)  # the HPID folder, or the procedural heads' HPID-layout export
     detected = load_hpid(root, args.cache_dir, crop="detector", fallback=args.fallback)
@@ -128,12 +127,12 @@ def _evaluate_crop(args: argparse.Namespace, faces, splits: dict) -> tuple:
 
 
 def _track(args: argparse.Namespace) -> int:
+    import torch
+
     from .agents import make_agent
     from .data import load_faces
     from .deploy import OnnxAgent  # noqa: F401  (registers make_agent's .onnx loader)
     from .evaluation.tracking import FIGURE_SUFFIXES, plot_tracking, track, write_tracking_csv
-
-    import torch
 
     out = check_output(args.out, "--out", FIGURE_SUFFIXES)
     check_output(out.with_suffix(".csv"), "--out (its CSV)")

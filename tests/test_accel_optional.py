@@ -31,7 +31,7 @@ def test_plain_double_dqn_is_the_fast_one_s_function_and_learns(synthetic_faces)
     try:
         plain, fast = _plain(config, env), make_model(config, env)
         # the same seed draws the same initial network, and both compute the same Q-values
-        for (name, a), b in zip(plain.q_net.state_dict().items(), fast.q_net.state_dict().values()):
+        for (name, a), b in zip(plain.q_net.state_dict().items(), fast.q_net.state_dict().values(), strict=True):
             assert torch.equal(a, b), name
         obs = torch.randint(0, 256, (8, 3, 64, 64), dtype=torch.uint8)
         rewards, dones = torch.rand(8, 1), (torch.arange(8) % 3 == 0).float().reshape(-1, 1)
@@ -45,7 +45,7 @@ def test_plain_double_dqn_is_the_fast_one_s_function_and_learns(synthetic_faces)
         env.close()
     stats = plain.pop_train_stats()
     assert stats["updates"] == plain._n_updates > 0 and np.isfinite(stats["loss"]) and np.isfinite(stats["mean_q"])
-    assert any(not torch.equal(a, b) for a, b in zip(before, plain.q_net.parameters()))
+    assert any(not torch.equal(a, b) for a, b in zip(before, plain.q_net.parameters(), strict=True))
 
 
 def test_the_plain_dqn_imports_no_accelerator():

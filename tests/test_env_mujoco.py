@@ -85,7 +85,7 @@ def test_subprocess_vector_envs_render(synthetic_hpid, cache_dir, billboard_face
     for _ in range(5):
         obs, _, _, infos = venv.step(np.array([4, 1]))
     venv.close()
-    for o, info in zip(obs, infos):
+    for o, info in zip(obs, infos, strict=True):
         assert np.abs(o.astype(int) - billboard_faces.crop(info["series"], info["tilt"], info["pan"])).mean() < 0.5
 
     genv = gym.make_vec("mjfrontal/FrontalShotContinuous-v0", num_envs=2, vectorization_mode="async",

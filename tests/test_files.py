@@ -10,10 +10,10 @@ import torch
 from safetensors.torch import save_file
 
 from mjfrontal.agents import TableINet
+from mjfrontal.agents.qnet import save_qnet
 from mjfrontal.data.cache import build_folder
 from mjfrontal.files import atomic_write, umask
 from mjfrontal.training import get_preset, train_dqn
-from mjfrontal.agents.qnet import save_qnet
 
 
 def test_atomic_write_replaces_the_file_whole(tmp_path):

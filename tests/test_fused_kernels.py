@@ -128,14 +128,14 @@ def test_fused_rmsprop_follows_torch_and_shares_its_state_dict():
     kwargs = dict(lr=5e-5, alpha=0.9, eps=1e-7)
     opt, ref = FusedRMSprop(ours, **kwargs), torch.optim.RMSprop(theirs, foreach=True, **kwargs)
     for _ in range(30):
-        for p, q in zip(ours, theirs):
+        for p, q in zip(ours, theirs, strict=True):
             p.grad = torch.randn(p.shape)
             q.grad = p.grad.clone()
         versions = [p._version for p in ours]
         opt.step()
         ref.step()
-        assert all(p._version > v for p, v in zip(ours, versions)), "autograd must see the in-place update"
-    for p, q in zip(ours, theirs):  # torch's sqrt is 0.5001 ulp: an odd last bit, nothing more
+        assert all(p._version > v for p, v in zip(ours, versions, strict=True)), "autograd must see the in-place update"
+    for p, q in zip(ours, theirs, strict=True):  # torch's sqrt is 0.5001 ulp: an odd last bit, nothing more
         torch.testing.assert_close(p, q, rtol=1e-6, atol=1e-9)
     state = opt.state_dict()
     assert set(state["state"][0]) == {"step", "square_avg"} and float(state["state"][0]["step"]) == 30
@@ -165,11 +165,11 @@ def test_fused_extractor_is_the_same_network():
     torch.testing.assert_close(out_fast, out_plain, rtol=1e-4, atol=1e-4)
     out_plain.square().sum().backward()
     out_fast.square().sum().backward()
-    for (name, p), q in zip(plain.named_parameters(), fast.parameters()):
+    for (name, p), q in zip(plain.named_parameters(), fast.parameters(), strict=True):
         if name.endswith("bias") and name.startswith("features.") and int(name.split(".")[1]) % 4 == 0:
             continue  # a conv bias before batch norm: its gradient is zero up to rounding
         torch.testing.assert_close(q.grad, p.grad, rtol=1e-3, atol=1e-4, msg=name)
-    for a, b in zip(plain.buffers(), fast.buffers()):
+    for a, b in zip(plain.buffers(), fast.buffers(), strict=True):
         torch.testing.assert_close(b, a)
     torch.testing.assert_close(fast.inference(fast.prepare(obs)), plain.inference(plain.prepare(obs)),
                                rtol=1e-4, atol=1e-4)
@@ -227,9 +227,9 @@ def test_training_without_autograd_is_autograd_bit_for_bit(synthetic_faces):
     loss_ref = F.huber_loss(q_ref.gather(1, actions), target, delta=model.huber_delta)
     loss_ref.backward()
     assert torch.equal(q_all, q_ref.detach()) and torch.equal(loss, loss_ref.detach())
-    for (name, p), q in zip(reference.q_net.named_parameters(), model.q_net.parameters()):
+    for (name, p), q in zip(reference.q_net.named_parameters(), model.q_net.parameters(), strict=True):
         assert torch.equal(q.grad, p.grad), name
-    for (name, a), b in zip(reference.q_net.named_buffers(), model.q_net.buffers()):
+    for (name, a), b in zip(reference.q_net.named_buffers(), model.q_net.buffers(), strict=True):
         assert torch.equal(a, b), name
     with pytest.raises(RuntimeError, match="backward needs a forward"):
         model._conv_training.backward(torch.zeros(model._conv_training.saved_shape))
@@ -255,7 +255,7 @@ def test_td_thread_gives_the_sequential_update_bit_for_bit(synthetic_faces):
     sequential, threaded = runs
     assert isinstance(sequential.policy.optimizer, FusedRMSprop)
     assert sequential._td_pool is None and threaded._td_pool is not None
-    for (name, a), b in zip(sequential.policy.state_dict().items(), threaded.policy.state_dict().values()):
+    for (name, a), b in zip(sequential.policy.state_dict().items(), threaded.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
     assert np.array_equal(sequential.replay_buffer.actions, threaded.replay_buffer.actions)
 
@@ -295,5 +295,5 @@ def test_sb3_save_and_load_with_the_td_thread(synthetic_faces, tmp_path):
         loaded = type(model).load(tmp_path / "sb3.zip", env=env, fused=True, td_thread=True)
     finally:
         env.close()
-    for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values()):
+    for (name, a), b in zip(model.policy.state_dict().items(), loaded.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name

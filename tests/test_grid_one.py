@@ -1,4 +1,6 @@
 """One pose grid and one nearest-cell rule for every layer: the lookup and mujoco backends agree on a cell boundary."""
+from itertools import pairwise
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from mjfrontal.sim import orbit
 
 
 def _boundaries(values):
-    return [((a + b) / 2, i) for i, (a, b) in enumerate(zip(values, values[1:]))]
+    return [((a + b) / 2, i) for i, (a, b) in enumerate(pairwise(values))]
 
 
 def test_one_grid_definition():

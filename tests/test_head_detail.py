@@ -6,9 +6,9 @@ import pytest
 
 import mjfrontal  # noqa: F401  (registers the ids)
 from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
+from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.parts import build
 from mjfrontal.data.synthetic.procedural import ProceduralHeads
-from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.shape import geodesic
 from mjfrontal.envs import FrontalShotEnv
 from mjfrontal.sim import MujocoBackend
@@ -50,7 +50,7 @@ def test_the_default_is_the_coarsest_level_within_the_rule(synthetic_faces):
     rng = np.random.default_rng(0)
     n = 300
     poses = list(zip(rng.integers(0, synthetic_faces.n_series, n).tolist(), rng.uniform(*TILT_RANGE, n).tolist(),
-                     rng.uniform(*PAN_RANGE, n).tolist()))
+                     rng.uniform(*PAN_RANGE, n).tolist(), strict=True))
     full = _frames(synthetic_faces, "full", poses)
     coarser = LEVELS[LEVELS.index(HEAD_DETAIL) + 1]
     within = {}

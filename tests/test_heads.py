@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco  # noqa: E402  (after mjfrontal, which sets MUJOCO_GL)
 import numpy as np
 import pytest
 
@@ -13,8 +14,6 @@ from mjfrontal.data.synthetic.procedural import ProceduralHeads
 from mjfrontal.data.synthetic.studio import BACKGROUND
 from mjfrontal.sim import MujocoBackend
 from mjfrontal.sim.scene import build_scene
-
-import mujoco  # noqa: E402  (after mjfrontal, which sets MUJOCO_GL)
 
 
 def _faces(n: int) -> np.ndarray:

@@ -22,8 +22,10 @@ from safetensors.torch import load_file, save_file
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from mjfrontal.agents import KerasWeightsError, OracleAgent, TableINet, load_keras_weights, make_agent
+from mjfrontal.agents.init_from import load_trunk
 from mjfrontal.agents.keras_import import _BNS, _CONVS, _DENSES
 from mjfrontal.agents.pose import PoseConfig, PoseControllerAgent, save_pose_net
+from mjfrontal.agents.qnet import save_qnet
 from mjfrontal.agents.rates import save_rate_net
 from mjfrontal.agents.weights import WeightsError, check_finite
 from mjfrontal.data.cache import seal
@@ -32,9 +34,7 @@ from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
 from mjfrontal.training import CheckpointError, DQNConfig, get_preset, train_dqn
 from mjfrontal.training.checkpoint import load_checkpoint
 from mjfrontal.training.dqn import make_env, make_model
-from mjfrontal.agents.init_from import load_trunk
 from mjfrontal.training.ppo import PPO_PRESETS, PPOConfig, make_ppo, make_vec_env, train_ppo
-from mjfrontal.agents.qnet import save_qnet
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 
@@ -175,15 +175,15 @@ def _write_keras_file(path, poison: str | None = None) -> None:
     bns = [m for m in net.features if isinstance(m, torch.nn.BatchNorm2d)]
     denses = [m for m in net.head if isinstance(m, torch.nn.Linear)]
     weights = {}
-    for name, conv in zip(_CONVS, convs):
+    for name, conv in zip(_CONVS, convs, strict=True):
         weights[f"{name}/{name}/kernel:0"] = conv.weight.detach().numpy().transpose(2, 3, 1, 0)
         weights[f"{name}/{name}/bias:0"] = conv.bias.detach().numpy()
-    for name, bn in zip(_BNS, bns):
+    for name, bn in zip(_BNS, bns, strict=True):
         n = bn.num_features
         for key, value in (("gamma", np.ones(n)), ("beta", np.zeros(n)), ("moving_mean", np.zeros(n)),
                            ("moving_variance", np.ones(n))):
             weights[f"{name}/{name}/{key}:0"] = value.astype(np.float32)
-    for name, dense in zip(_DENSES, denses):
+    for name, dense in zip(_DENSES, denses, strict=True):
         weights[f"{name}/{name}/kernel:0"] = dense.weight.detach().numpy().T
         weights[f"{name}/{name}/bias:0"] = dense.bias.detach().numpy()
     with h5py.File(path, "w") as f:

@@ -10,6 +10,7 @@ from any below it; training, evaluation and deploy are one level (they may use e
 from __future__ import annotations
 
 import ast
+from itertools import pairwise
 from pathlib import Path
 
 import mjfrontal
@@ -235,6 +236,6 @@ def test_finds_an_import_circle_hidden_in_a_function():
 
 def test_no_import_circles():
     graph = import_graph()
-    found = [" -> ".join(f"{a} (line {graph[a][b]})" for a, b in zip(circle, circle[1:])) + f" -> {circle[-1]}"
+    found = [" -> ".join(f"{a} (line {graph[a][b]})" for a, b in pairwise(circle)) + f" -> {circle[-1]}"
              for circle in cycles(graph)]
     assert not found, "import circles (each import at its line, top-level or in a function):\n" + "\n".join(found)

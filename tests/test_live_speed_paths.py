@@ -1,16 +1,15 @@
 """The live 3D heads' fast paths render what the one-model scene rendered, pixel for pixel: each series' head
 compiled alone when first shown, the flown model without heads, the face-box centres from the cache."""
+import mujoco  # noqa: E402
 import numpy as np
 import pytest
 
+from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic import add_head  # mjfrontal first: it sets MUJOCO_GL before mujoco loads
 from mjfrontal.data.synthetic.mjcf import face_box_centres
-from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.studio import BACKGROUND
 from mjfrontal.sim import MujocoBackend, SimParams
 from mjfrontal.sim.scene import TEMPLATE, _add_live_view, _spec
-
-import mujoco  # noqa: E402
 
 SERIES = (0, 7, 22)  # three persons: short hair, long hair, glasses among them
 

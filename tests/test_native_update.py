@@ -37,9 +37,10 @@ def test_native_update_is_the_python_fused_update_bit_for_bit(synthetic_faces, t
     # 300 smoke steps: 200 updates, two target updates (the cache refilled), greedy actions from the C++ side
     python, cpp = (_trained(synthetic_faces, 300, td_thread=td_thread, native=flag) for flag in (False, True))
     assert not python.native and cpp.native
-    for (name, a), b in zip(python.policy.state_dict().items(), cpp.policy.state_dict().values()):
+    for (name, a), b in zip(python.policy.state_dict().items(), cpp.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
-    for p, q in zip(python.policy.optimizer.param_groups[0]["params"], cpp.policy.optimizer.param_groups[0]["params"]):
+    for p, q in zip(python.policy.optimizer.param_groups[0]["params"], cpp.policy.optimizer.param_groups[0]["params"],
+                    strict=True):
         a, b = python.policy.optimizer.state[p], cpp.policy.optimizer.state[q]
         assert torch.equal(a["square_avg"], b["square_avg"]) and torch.equal(a["step"], b["step"])
         assert torch.equal(p.grad, q.grad)

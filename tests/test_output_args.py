@@ -6,12 +6,11 @@ the error. Needs no ../shared."""
 from __future__ import annotations
 
 import pytest
+from test_input_validation import assert_refused, run_cli
 
 from mjfrontal.files import check_output, check_output_dir
 from mjfrontal.training import get_preset, train_dqn
 from mjfrontal.training.sweep import run_sweep
-
-from test_input_validation import assert_refused, run_cli
 
 MISSING = "missing-agent.safetensors"
 

@@ -141,7 +141,7 @@ def test_a_sweep_on_a_two_node_cluster_survives_a_killed_node(cluster, synthetic
     log = again.communicate(timeout=300)[0]
     assert again.returncode == 0, log[-3000:]
     assert all(map(_finished, trials)) and stopped_at < "step_0000600"
-    for seed, trial in zip(SEEDS, trials):
+    for seed, trial in zip(SEEDS, trials, strict=True):
         alone = tmp_path / f"train-seed{seed}"
         done = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "train", "--seed", str(seed), "--out", str(alone),
                                "--cache-dir", str(cache_dir), *FLAGS], cwd=REPO, env=_env(), capture_output=True,

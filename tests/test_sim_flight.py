@@ -156,7 +156,7 @@ def test_determinism_bit_for_bit(backend):
     with MujocoBackend(faces) as other:
         first, second, third = run_episode(backend), run_episode(other), run_episode(backend)
     for a, b in [(first, second), (first, third)]:
-        for (ma, oa, pa), (mb, ob, pb) in zip(a, b):
+        for (ma, oa, pa), (mb, ob, pb) in zip(a, b, strict=True):
             assert ma == mb  # floats compared exactly
             assert pa == pb
             assert np.array_equal(oa, ob)
@@ -168,15 +168,15 @@ def test_mixer_inverts_the_rotor_geometry():
     mix = ThrustMixer(xy, k, 7.36)
     f = mix(12.0, 0.1, -0.05, 0.01)
     total = sum(f)
-    mx = sum(y * fi for (_, y), fi in zip(xy, f))
-    my = sum(-x * fi for (x, _), fi in zip(xy, f))
-    mz = sum(ki * fi for ki, fi in zip(k, f))
+    mx = sum(y * fi for (_, y), fi in zip(xy, f, strict=True))
+    my = sum(-x * fi for (x, _), fi in zip(xy, f, strict=True))
+    mz = sum(ki * fi for ki, fi in zip(k, f, strict=True))
     assert (total, mx, my, mz) == (pytest.approx(12.0), pytest.approx(0.1), pytest.approx(-0.05),
                                    pytest.approx(0.01))
     # Saturated: thrusts stay in range, roll/pitch keep priority over yaw.
     f = mix(2.0, 0.5, 0.0, 1.0)
     assert all(0.0 <= fi <= 7.36 for fi in f)
-    assert sum(y * fi for (_, y), fi in zip(xy, f)) == pytest.approx(0.5)
+    assert sum(y * fi for (_, y), fi in zip(xy, f, strict=True)) == pytest.approx(0.5)
     with pytest.raises(ValueError):
         ThrustMixer([(0.1, 0.1)] * 4, k, 7.36)
 

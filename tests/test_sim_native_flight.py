@@ -63,7 +63,7 @@ def flights(b):
 
 def assert_same(compiled, python):
     assert len(compiled) == len(python)
-    for (mc, sc, rc), (mp, sp, rp) in zip(compiled, python):
+    for (mc, sc, rc), (mp, sp, rp) in zip(compiled, python, strict=True):
         assert mc.keys() == mp.keys()
         for key in mc:
             if isinstance(mp[key], float):
@@ -104,7 +104,7 @@ def test_switching_mid_episode_keeps_the_flight():
                 b.flight.native = (i % 2 == 0) if switch else True
                 out.append((b.move_to(*_walk(6, i)[-1]), b.data.qpos.tolist()))
             runs.append(out)
-    for (ma, qa), (mb, qb) in zip(*runs):
+    for (ma, qa), (mb, qb) in zip(*runs, strict=True):
         assert np.allclose(qa, qb, rtol=0, atol=TOL)
         assert ma["settled"] == mb["settled"] and ma["sim_time"] == mb["sim_time"]
 
@@ -126,7 +126,7 @@ def test_the_envs_see_the_same_episodes(billboard_faces, env_cls):
         return out
 
     compiled, python = run(True), run(False)
-    for a, b in zip(compiled, python):
+    for a, b in zip(compiled, python, strict=True):
         if isinstance(a, np.ndarray):
             assert np.array_equal(a, b)
             continue

@@ -5,14 +5,22 @@ import math
 import numpy as np
 import pytest
 
-from mjfrontal.sim.orbit import (HEAD_POS, PANS, TILTS, check_pose, nearest_grid_index, pose_to_position,
-                                 position_to_pose)
+from mjfrontal.sim.orbit import (
+    HEAD_POS,
+    PANS,
+    TILTS,
+    check_pose,
+    nearest_grid_index,
+    pose_to_position,
+    position_to_pose,
+)
 
 R = 1.5
 
 
 def test_grid_matches_the_data_grid():
-    from mjfrontal.data.grid import PANS as DATA_PANS, TILTS as DATA_TILTS
+    from mjfrontal.data.grid import PANS as DATA_PANS
+    from mjfrontal.data.grid import TILTS as DATA_TILTS
 
     assert TILTS == DATA_TILTS == (-60, -30, -15, 0, 15, 30, 60)
     assert PANS == DATA_PANS and len(PANS) == 13 and PANS[0] == -90 and PANS[-1] == 90

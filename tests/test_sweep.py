@@ -9,7 +9,6 @@ from safetensors.torch import load_file
 from mjfrontal.agents.network import TableINet
 from mjfrontal.agents.pose import save_pose_net
 from mjfrontal.agents.weights import read_metadata
-
 from mjfrontal.training import get_preset, train_dqn
 from mjfrontal.training.sweep import SWEEP_FIELDS, collect, run_sweep
 

@@ -10,8 +10,7 @@ import pytest
 
 from mjfrontal.data import HPIDError, load_hpid
 from mjfrontal.data.grid import POSE_INDEX, POSES
-from mjfrontal.data.synthetic import (HAIR_STYLES, Studio, add_head, export_hpid, person_subject, series_variant,
-                                      subject)
+from mjfrontal.data.synthetic import HAIR_STYLES, Studio, add_head, export_hpid, person_subject, series_variant, subject
 
 PERSONS = 2
 

@@ -73,7 +73,7 @@ def test_other_seeds_match_an_independent_reimplementation(faces, reference_mode
     agent = keras_agent(str(reference_model))
     for result, (lo, hi) in zip(evaluate(agent, faces=faces, backend="lookup", seed=seed, episodes=200,
                                          progress=False),
-                                ((0, 20), (20, 30))):
+                                ((0, 20), (20, 30)), strict=True):
         expected = replay_evaluate(q_bgr, faces, lo, hi, seed, episodes=200)
         np.testing.assert_allclose((result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan), expected,
                                    rtol=0, atol=1e-9)

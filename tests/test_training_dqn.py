@@ -14,7 +14,6 @@ from mjfrontal.training import get_preset, rgb01_preprocess
 from mjfrontal.training.config import PAPER, DQNConfig
 from mjfrontal.training.dqn import make_env, make_model
 
-
 pytestmark = pytest.mark.usefixtures("one_thread")
 
 

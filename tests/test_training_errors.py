@@ -5,11 +5,10 @@ import pytest
 import torch
 
 from mjfrontal.agents.network import TableINet
-from mjfrontal.training import (CheckpointError, WeightsError, get_preset, load_qnet, save_qnet, train_dqn)
+from mjfrontal.training import CheckpointError, WeightsError, get_preset, load_qnet, save_qnet, train_dqn
 from mjfrontal.training.checkpoint import load_checkpoint
 from mjfrontal.training.cli import build_parser, main
 from mjfrontal.training.dqn import make_env, make_model
-
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

@@ -22,9 +22,9 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file
 
-from mjfrontal.training import DQNConfig, get_preset, list_checkpoints, train_dqn
 from mjfrontal.data.cache import META, seal
-from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
+from mjfrontal.training import DQNConfig, get_preset, list_checkpoints, train_dqn
+from mjfrontal.training.checkpoint import FILES, CheckpointError, load_checkpoint, read_state, save_checkpoint
 from mjfrontal.training.cli import main as train_main
 from mjfrontal.training.dqn import make_env, make_model
 

@@ -5,12 +5,11 @@ import json
 import pytest
 from safetensors import safe_open
 
+from mjfrontal.data.cache import META
 from mjfrontal.evaluation import evaluate
 from mjfrontal.training import get_preset, latest_checkpoint, list_checkpoints, load_qnet, train_dqn
-from mjfrontal.data.cache import META
 from mjfrontal.training.checkpoint import FILES
 from mjfrontal.training.logs import LOG_FIELDS, TABLE3_FIELDS
-
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

@@ -7,14 +7,14 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from mjfrontal.agents.init_from import trunk_tensors
+from mjfrontal.agents.pose import PoseConfig
 from mjfrontal.data.sim2real import Sim2RealRecipe, sim2real_faces
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.training import get_preset
-from mjfrontal.agents.pose import PoseConfig
-from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.training.cli import build_parser, overrides_of, recipe_name
-from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.dqn import train_dqn
+from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.trunk import pose_trunk
 
 pytestmark = pytest.mark.usefixtures("one_thread")
@@ -71,7 +71,7 @@ def test_best_is_picked_on_held_out_persons_and_real_rows_only_inform(tmp_path, 
     # another set: some row differs, in any column (a short agent may end every episode of both sets at the same
     # tilt, as the test split's did on an AVX-512 CPU, and differ in the pan)
     columns = ("train_reward", "train_tilt", "train_pan")
-    assert any(abs(float(r[c]) - t[c]) > 1e-6 for r, t in zip(real, table) for c in columns)
+    assert any(abs(float(r[c]) - t[c]) > 1e-6 for r, t in zip(real, table, strict=True) for c in columns)
     best_weights = (tmp_path / "run" / "best.safetensors").read_bytes()
     assert best_weights == (tmp_path / "run" / "weights" / f"step_{int(best['step']):07d}.safetensors").read_bytes()
     assert np.isfinite([r["test_reward"] for r in table]).all()
@@ -134,7 +134,7 @@ def test_the_checkpoints_average_is_scored_and_kept_when_it_does_as_well(tmp_pat
                                                           ("best.safetensors", "weights/average.safetensors")]
     train_dqn(config, faces, out, resume=True, progress=False, real_faces=billboard_faces)
     assert (out / "average.csv").read_bytes() == table
-    for path, before in zip(("best.safetensors", "weights/average.safetensors"), weights):
+    for path, before in zip(("best.safetensors", "weights/average.safetensors"), weights, strict=True):
         again = load_file(str(out / path))  # rewritten: safetensors orders the metadata as it likes
         assert again.keys() == before.keys() and all(torch.equal(again[k], before[k]) for k in before), path
     # off (every preset's default): no average is made

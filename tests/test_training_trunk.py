@@ -13,15 +13,15 @@ import pytest
 import torch
 from safetensors.torch import load_file
 
+from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.agents.network import TableINet
 from mjfrontal.agents.pose import PoseConfig, preprocess, save_pose_net
-from mjfrontal.agents.init_from import trunk_tensors
 from mjfrontal.agents.weights import WeightsError
+from mjfrontal.data import FaceSet
 from mjfrontal.training import get_preset
 from mjfrontal.training.cli import build_parser, overrides_of, recipe_name
-from mjfrontal.training.recipes import get_recipe
-from mjfrontal.data import FaceSet
 from mjfrontal.training.dqn import train_dqn
+from mjfrontal.training.recipes import get_recipe
 from mjfrontal.training.trunk import checkpoint_folder, list_epochs, pose_trunk
 
 pytestmark = pytest.mark.usefixtures("one_thread")

@@ -42,7 +42,7 @@ def test_async_vector_env_gives_the_single_envs_episodes(env_id, live, synthetic
     finally:
         vec.close()
     for i, seed in enumerate((3, 4)):
-        for step, ((obs, reward, pose), (vobs, vreward, vpose)) in enumerate(zip(alone[i], together)):
+        for step, ((obs, reward, pose), (vobs, vreward, vpose)) in enumerate(zip(alone[i], together, strict=True)):
             assert np.array_equal(obs, vobs[i]), (seed, step)
             assert reward is None or reward == vreward[i], (seed, step)
             assert pose == (vpose[0][i], vpose[1][i]), (seed, step)

@@ -12,16 +12,15 @@ import numpy as np
 import pytest
 import torch
 from safetensors.torch import load_file, save_file
+from test_input_validation import _write_keras_file, assert_refused, run_cli
 
 from mjfrontal.agents import KerasWeightsError, TableINet, load_keras_weights, make_agent
-from mjfrontal.agents.pose import save_pose_net
-from mjfrontal.agents.rates import save_rate_net
 from mjfrontal.agents.init_from import load_trunk, trunk_tensors
+from mjfrontal.agents.pose import save_pose_net
+from mjfrontal.agents.qnet import save_qnet
+from mjfrontal.agents.rates import save_rate_net
 from mjfrontal.agents.weights import WeightsError, read_metadata
 from mjfrontal.training import get_preset, train_dqn
-from mjfrontal.agents.qnet import save_qnet
-
-from test_input_validation import _write_keras_file, assert_refused, run_cli
 
 pytestmark = pytest.mark.usefixtures("one_thread")
 

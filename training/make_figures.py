@@ -9,8 +9,8 @@ from pathlib import Path
 from mjfrontal.agents import make_agent
 from mjfrontal.data import load_faces
 from mjfrontal.data.sources import DATASETS
-from mjfrontal.envs.backends import BACKENDS
 from mjfrontal.envs import FrontalShotEnv
+from mjfrontal.envs.backends import BACKENDS
 from mjfrontal.evaluation.figures import control_sequences, learning_curves
 from mjfrontal.evaluation.protocol import start_options
 

@@ -13,6 +13,7 @@ needs them: the plain Double DQN (:mod:`mjfrontal.agents.dqn`) is torch alone, a
 """
 from __future__ import annotations
 
+
 def kernels_available() -> bool:
     """The fused kernels (``fused=True``) built and loaded here; tried once per process."""
     from . import kernels

@@ -26,6 +26,7 @@ import torch
 import torch.nn.functional as F
 
 from ..data.cache import cache_root, ensure
+
 INSTALL = "pip install 'mjfrontal[accel]' (and a C++ compiler: g++ or clang++)"  # what the accelerators need
 SOURCE = Path(__file__).with_name("block.cpp")
 LIBRARY = "block.so"

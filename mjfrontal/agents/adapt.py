@@ -39,6 +39,6 @@ def adapt_batch_norm(net: TableINet, images: np.ndarray,
     adapted.train()
     with torch.no_grad():
         adapted(preprocess(torch.from_numpy(np.array(images))))  # a copy: the crops may be read-only
-    for m, momentum in zip(norms, momenta):
+    for m, momentum in zip(norms, momenta, strict=True):
         m.momentum = momentum
     return adapted.eval()

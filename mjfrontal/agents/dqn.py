@@ -17,7 +17,6 @@ from stable_baselines3 import DQN
 from torch import nn
 
 
-
 class DoubleDQN(DQN):
     """SB3's DQN with the double-Q target and keras-rl's loss.
 

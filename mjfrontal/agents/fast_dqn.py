@@ -342,6 +342,6 @@ class FastDoubleDQN(DoubleDQN):
             args.square_avgs, args.steps, args.lr, args.alpha, args.rms_eps = state
         loss, *grads = cpp_update.dqn_update(args)
         self._tq_valid[missing] = True
-        for param, grad in zip(params, grads):
+        for param, grad in zip(params, grads, strict=True):
             param.grad = grad
         return state is not None

@@ -89,7 +89,7 @@ class FastTableIExtractor(TableIExtractor):
         pool_relu = kernels.pool_relu if self.use_kernels else _pool_relu
         if folded is None:
             folded = self.folded_weights(s2d=_is_s2d(x))
-        for (weight, bias), (conv, _, _, _) in zip(folded, self.blocks):
+        for (weight, bias), (conv, _, _, _) in zip(folded, self.blocks, strict=True):
             x = pool_relu(F.conv2d(x, weight, bias, 1 if weight.shape[1] == 12 else conv.stride))
         return x
 

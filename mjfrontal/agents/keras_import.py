@@ -36,17 +36,17 @@ def load_keras_weights(path: str | os.PathLike) -> TableINet:
         bn_layers = [m for m in net.features if isinstance(m, torch.nn.BatchNorm2d)]
         dense_layers = [m for m in net.head if isinstance(m, torch.nn.Linear)]
         state = {}
-        for name, conv in zip(_CONVS, conv_layers):
+        for name, conv in zip(_CONVS, conv_layers, strict=True):
             kernel = _weight(group, path, name, "kernel", (*conv.kernel_size, conv.in_channels, conv.out_channels))
             state[conv] = {"weight": kernel.transpose(3, 2, 0, 1), "bias": _weight(group, path, name, "bias",
                                                                                   (conv.out_channels,))}
-        for name, bn in zip(_BNS, bn_layers):
+        for name, bn in zip(_BNS, bn_layers, strict=True):
             n = (bn.num_features,)
             state[bn] = {"weight": _weight(group, path, name, "gamma", n),
                          "bias": _weight(group, path, name, "beta", n),
                          "running_mean": _weight(group, path, name, "moving_mean", n),
                          "running_var": _weight(group, path, name, "moving_variance", n)}
-        for name, dense in zip(_DENSES, dense_layers):
+        for name, dense in zip(_DENSES, dense_layers, strict=True):
             kernel = _weight(group, path, name, "kernel", (dense.in_features, dense.out_features))
             state[dense] = {"weight": kernel.T, "bias": _weight(group, path, name, "bias", (dense.out_features,))}
     with torch.no_grad():

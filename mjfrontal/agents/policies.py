@@ -1,8 +1,9 @@
 """Agents for the discrete env: act(obs, info) -> action index."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 import torch

@@ -125,7 +125,7 @@ class PoseFit:
             raise ValueError(f"{len(state['param_groups'])} optimizer parameter groups, expected {len(groups)}")
         self.opt.load_state_dict({"state": per_param, "param_groups": [
             {**saved, "betas": tuple(saved["betas"]), "params": g["params"]}
-            for saved, g in zip(state["param_groups"], groups)]})
+            for saved, g in zip(state["param_groups"], groups, strict=True)]})
         self.sched.load_state_dict(state["schedule"])
         self.g.set_state(tensors["rng.generator"])
         torch.set_rng_state(tensors["rng.torch"])

@@ -26,6 +26,7 @@ from .crops import check_crop
 from .detector import BOX_SCALE, Detection, FaceDetector, crop_box
 from .grid import OBS_SHAPE, POSES
 from .hpid_files import HPIDError, read_box, read_jpeg, resolve_path, scan, source_key
+
 RULES = {"keep": "no face found: the box of the nearest pose of the series where one was found, cropped from this "
                  "frame (blank if the series has none)",
          "blank": "no face found: an all-zero crop"}

@@ -9,6 +9,7 @@ from __future__ import annotations
 import bisect
 import math
 import numbers
+from itertools import pairwise
 
 from ..fields import check_real
 
@@ -40,8 +41,8 @@ def check_target(target, what: str = "target") -> tuple[float, float]:
 # band, the lookup and mujoco backends would show different cells there.
 TIE_TOL = 1e-9
 # The midpoints between neighbouring grid values (the cell boundaries).
-_TILT_CUTS = tuple((a + b) / 2 for a, b in zip(TILTS, TILTS[1:]))
-_PAN_CUTS = tuple((a + b) / 2 for a, b in zip(PANS, PANS[1:]))
+_TILT_CUTS = tuple((a + b) / 2 for a, b in pairwise(TILTS))
+_PAN_CUTS = tuple((a + b) / 2 for a, b in pairwise(PANS))
 
 
 def nearest_grid_index(tilt: float, pan: float) -> tuple[int, int]:

@@ -16,8 +16,18 @@ from .crops import check_crop
 from .detected import detect_hpid
 from .faceset import FaceSet
 from .grid import OBS_SIZE, POSES
-from .hpid_files import (ENV_VAR, FORMAT_VERSION, VIEW_SIZE, HPIDError, crop_face, read_box, read_jpeg, resolve_path,
-                         scan, source_key)
+from .hpid_files import (
+    ENV_VAR,
+    FORMAT_VERSION,
+    VIEW_SIZE,
+    HPIDError,
+    crop_face,
+    read_box,
+    read_jpeg,
+    resolve_path,
+    scan,
+    source_key,
+)
 
 __all__ = ["ENV_VAR", "FORMAT_VERSION", "VIEW_SIZE", "HPIDError", "crop_face", "load_hpid", "read_box", "read_jpeg",
            "resolve_path", "scan", "source_key"]

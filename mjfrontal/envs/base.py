@@ -9,11 +9,11 @@ import numpy as np
 from gymnasium import spaces
 
 from ..data import FaceSet, load_faces, person_of
+from ..data.crops import check_crop
 from ..data.grid import OBS_SHAPE, check_target
 from ..data.heads import check_head_detail
 from ..fields import check_integer, check_real, check_strength
 from .backends import BACKENDS, Backend, make_backend
-from ..data.crops import check_crop
 from .crop import AIM_ERROR, DetectorCrop
 from .motion import HeadMotion, relative_pose
 from .reward import EpisodeReward, frontal_error

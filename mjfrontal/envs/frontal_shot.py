@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..data import PANS, TILTS
+from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..fields import check_integer, check_real
 from .base import FrontalShotBase
 

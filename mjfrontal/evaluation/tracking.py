@@ -15,8 +15,8 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 import numpy as np  # noqa: E402
+from matplotlib.backend_bases import FigureCanvasBase  # noqa: E402
 
 from ..envs.continuous import FrontalShotContinuousEnv  # noqa: E402
 from ..envs.frontal_shot import FrontalShotEnv  # noqa: E402
@@ -65,9 +65,9 @@ def plot_tracking(results: list[Tracking], out_png: str | os.PathLike, title: st
     fig, axes = plt.subplots(1, 2, figsize=(11, 3.8), sharey=True)
     for r in results:
         label = f"{r.agent}, {r.head_motion} {r.head_speed:g}°/step"
-        for ax, curve in zip(axes, (r.tilt, r.pan)):
+        for ax, curve in zip(axes, (r.tilt, r.pan), strict=True):
             ax.plot(np.arange(len(curve)), curve, lw=1.6, label=label)
-    for ax, name in zip(axes, ("tilt", "pan")):
+    for ax, name in zip(axes, ("tilt", "pan"), strict=True):
         ax.set_xlabel("step")
         ax.set_ylabel(f"mean |{name} error| (°)")
         ax.grid(alpha=0.3)
@@ -89,5 +89,5 @@ def write_tracking_csv(results: list[Tracking], out_csv: str | os.PathLike) -> P
         writer.writerow(["agent", "head_motion", "head_speed", "step", "abs_tilt", "abs_pan"])
         for r in results:
             writer.writerows([r.agent, r.head_motion, r.head_speed, k, f"{t:.4f}", f"{p:.4f}"]
-                             for k, (t, p) in enumerate(zip(r.tilt, r.pan)))
+                             for k, (t, p) in enumerate(zip(r.tilt, r.pan, strict=True)))
     return out

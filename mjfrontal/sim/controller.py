@@ -98,7 +98,7 @@ class GeometricController:
 
     @classmethod
     def for_model(cls, model: mujoco.MjModel, body: int, actuators, dt: float,
-                  gains: ControllerGains | None = None) -> "GeometricController":
+                  gains: ControllerGains | None = None) -> GeometricController:
         """Build from the compiled model: mass, inertia, rotor sites, yaw coefficients and thrust limit."""
         rotor_xy, yaw_coef = [], []
         for a in actuators:

@@ -37,7 +37,7 @@ class Look:
     jpeg: int                  # JPEG quality (0: none)
     seed: int                  # the frame noise's generator
 
-    def frames(self) -> "LookFrames":
+    def frames(self) -> LookFrames:
         """The per-frame effects of this look, their noise generator freshly seeded (once per episode)."""
         return LookFrames(self)
 

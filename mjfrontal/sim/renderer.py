@@ -40,7 +40,7 @@ _OFF_FLAGS = (mujoco.mjtRndFlag.mjRND_SHADOW, mujoco.mjtRndFlag.mjRND_REFLECTION
 
 # Renderers still open at exit are closed while the interpreter is intact: left to garbage collection at
 # shutdown, MuJoCo's OSMesa context fails to free itself and prints noise to stdout.
-_OPEN: "weakref.WeakSet[FaceRenderer]" = weakref.WeakSet()
+_OPEN: weakref.WeakSet[FaceRenderer] = weakref.WeakSet()
 
 
 @atexit.register

@@ -44,7 +44,7 @@ class WideParams:
             raise ValueError(f"WideParams.fovy must be a number of degrees in [1, 120], got {self.fovy!r}")
 
 
-_OPEN: "weakref.WeakSet[WideCamera]" = weakref.WeakSet()
+_OPEN: weakref.WeakSet[WideCamera] = weakref.WeakSet()
 
 
 @atexit.register

@@ -1,10 +1,10 @@
 """Training: the recipes and :func:`train`, the one way to run one; the DQN config and presets, the training loop,
 checkpoints and trained weights."""
+from ..agents.qnet import load_qnet, rgb01_preprocess, save_qnet
+from ..agents.weights import WeightsError
 from .checkpoint import CheckpointError, latest_checkpoint, list_checkpoints
 from .config import PRESETS, DQNConfig, get_preset
 from .recipes import RECIPES, Recipe, get_recipe, train
-from ..agents.qnet import load_qnet, rgb01_preprocess, save_qnet
-from ..agents.weights import WeightsError
 
 
 def train_dqn(*args, **kwargs) -> dict:

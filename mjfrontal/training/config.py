@@ -14,12 +14,11 @@ import torch
 
 from .. import accel
 from ..agents.extractors import FREEZE
-from ..envs.backends import BACKENDS
 from ..data.grid import check_target
+from ..envs.backends import BACKENDS
 from ..envs.reward import VARIANTS
 from ..evaluation.protocol import PAPER_EPISODES, PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
-
 
 # The range of each number field (every one is also checked finite, of its type: see mjfrontal.fields).
 NUMBER_RULES = {
@@ -155,10 +154,10 @@ class DQNConfig:
         frac = min(step / self.exploration_steps, 1.0)
         return self.exploration_initial_eps + frac * (self.exploration_final_eps - self.exploration_initial_eps)
 
-    def replace(self, **changes) -> "DQNConfig":
+    def replace(self, **changes) -> DQNConfig:
         return dataclasses.replace(self, **changes)
 
-    def resolved(self) -> "DQNConfig":
+    def resolved(self) -> DQNConfig:
         """The config with the auto settings (None) decided for this machine: the only place they are decided.
         FastDoubleDQN takes the resolved flags as they are."""
         resolved = self.replace(
@@ -177,7 +176,7 @@ class DQNConfig:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "DQNConfig":
+    def from_dict(cls, data: dict) -> DQNConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         if "shot" in data and "target" not in data:  # its name before, in older run folders
             data = {("target" if k == "shot" else k): v for k, v in data.items()}

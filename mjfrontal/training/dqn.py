@@ -15,12 +15,12 @@ Run folder layout (``out_dir``):
 from __future__ import annotations
 
 import json
-from contextlib import closing
 import math
 import os
 import shutil
 import time
 import warnings
+from contextlib import closing
 from pathlib import Path
 
 import torch
@@ -33,15 +33,21 @@ from tqdm.auto import tqdm
 from ..accel.optim import FusedRMSprop
 from ..agents.augment import RandomShift
 from ..agents.fast_dqn import FastDoubleDQN, fast_policy_kwargs
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..agents.network import TableINet, standalone_net
 from ..agents.policies import QNetworkAgent
-from ..agents.init_from import load_trunk, trunk_tensors
+from ..agents.qnet import average_qnets, rgb01_preprocess, save_qnet
 from ..envs.frontal_shot import FrontalShotEnv
-from .checkpoint import (differences, latest_checkpoint, list_checkpoints, load_checkpoint, read_checkpoint,
-                         save_checkpoint)
+from .checkpoint import (
+    differences,
+    latest_checkpoint,
+    list_checkpoints,
+    load_checkpoint,
+    read_checkpoint,
+    save_checkpoint,
+)
 from .config import DQNConfig, check_freeze, torch_threads
 from .cycle import Evaluations
-from ..agents.qnet import average_qnets, rgb01_preprocess, save_qnet
 from .logs import LOG_FIELDS, REAL_FIELDS, TABLE3_FIELDS, TABLE3_HEADER, CsvTable, Scalars, table3_line, write_records
 
 # Settings a resumed run may change; any other difference from the run's config.json is an error.
@@ -88,7 +94,7 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
 class TrainingCallback(BaseCallback):
     """Progress bar, per-episode log, and every ``eval_every`` steps: checkpoint, protocol evaluation, best."""
 
-    def __init__(self, run: "Run", progress: bool):
+    def __init__(self, run: Run, progress: bool):
         super().__init__()
         self.run, self.progress = run, progress
         self.pbar = None

@@ -15,9 +15,9 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from contextlib import closing
 import os
 import time
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -30,9 +30,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 from tqdm.auto import tqdm
 
 from ..agents.fast_extractor import FastTableIExtractor
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..agents.network import standalone_net
 from ..agents.rates import RateAgent, save_rate_net
-from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
 from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
@@ -40,7 +40,6 @@ from ..evaluation.protocol import PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
-
 from .logs import CsvTable, write_records
 
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
@@ -100,7 +99,7 @@ class PPOConfig:
         if bad:
             raise ValueError("invalid PPO config: " + ", ".join(bad))
 
-    def replace(self, **changes) -> "PPOConfig":
+    def replace(self, **changes) -> PPOConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
@@ -145,7 +144,7 @@ def make_ppo(config: PPOConfig, env) -> PPO:
 
 
 class _Progress(BaseCallback):
-    def __init__(self, run: "_Run", progress: bool):
+    def __init__(self, run: _Run, progress: bool):
         super().__init__()
         self.run, self.progress, self.pbar = run, progress, None
         self._t = self._step = None

@@ -27,8 +27,8 @@ from safetensors import SafetensorError
 from safetensors.torch import load_file, save_file
 from tqdm.auto import tqdm
 
-from ..agents.pose import PoseConfig, PoseFit, save_pose_net
 from ..agents.init_from import trunk_tensors
+from ..agents.pose import PoseConfig, PoseFit, save_pose_net
 from ..agents.weights import read_metadata
 from ..data.cache import CacheDamaged, check
 from .checkpoint import commit_folder, differences, new_folder

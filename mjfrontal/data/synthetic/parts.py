@@ -10,8 +10,24 @@ import trimesh
 
 from ..heads import HEAD_DETAILS, Detail
 from .head import HeadParams
-from .shape import (Geometry, Material, Mesh, Primitive, Skull, Surface, _gauss, _quat_from_matrix, _rot,
-                    eye_centre, face_point, shell, skull_surface, smoothstep, sphere, vertex_normals)
+from .shape import (
+    Geometry,
+    Material,
+    Mesh,
+    Primitive,
+    Skull,
+    Surface,
+    _gauss,
+    _quat_from_matrix,
+    _rot,
+    eye_centre,
+    face_point,
+    shell,
+    skull_surface,
+    smoothstep,
+    sphere,
+    vertex_normals,
+)
 
 
 def build(p: HeadParams, detail: Detail = HEAD_DETAILS["full"]) -> Geometry:
