@@ -2,8 +2,11 @@
 faster computation of the same function is :mod:`.fast_extractor`'s)."""
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 from gymnasium import spaces
+from torch import nn
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 
 from .network import TableINet
@@ -17,7 +20,8 @@ class TableIExtractor(BaseFeaturesExtractor):
     def __init__(self, observation_space: spaces.Box):
         super().__init__(observation_space, features_dim=64)
         net = TableINet()
-        self.features, self.hidden = net.features, net.head[:-1]
+        self.features: nn.Sequential = net.features
+        self.hidden = cast(nn.Sequential, net.head[:-1])  # a slice of a Sequential is one
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """SB3's entry: (N, 3, 64, 64) images scaled to [0, 1]."""

@@ -2,6 +2,8 @@
 the fused kernels of :mod:`mjfrontal.accel`): the fast DQN's and PPO's."""
 from __future__ import annotations
 
+from typing import cast
+
 import torch
 import torch.nn.functional as F
 from gymnasium import spaces
@@ -9,6 +11,8 @@ from torch import nn
 
 from ..accel import kernels
 from .extractors import TableIExtractor, flatten_maps
+
+Block = tuple[nn.Conv2d, nn.BatchNorm2d, nn.Module, nn.Module]  # conv, batch norm, relu, pool
 
 
 class FastTableIExtractor(TableIExtractor):
@@ -31,14 +35,14 @@ class FastTableIExtractor(TableIExtractor):
 
     def __init__(self, observation_space: spaces.Box):
         super().__init__(observation_space)
-        self.blocks = [self.features[i:i + 4] for i in range(0, len(self.features), 4)]
+        self.blocks = [cast(nn.Sequential, self.features[i:i + 4]) for i in range(0, len(self.features), 4)]
         self.bf16 = False
         self.fused = False
         self.native = False  # greedy actions through cpp_update.q_values (FastDoubleDQN sets it)
         self.use_kernels = kernels.available()  # tried once per process
         self.cache_folded = False
         self.frozen = "none"  # "convolutions" or "trunk" (with the hidden dense layers) fixed: FastDoubleDQN.freeze
-        self._folded = {}  # (dtype, s2d) -> weights
+        self._folded: dict[tuple[torch.dtype, bool], list[tuple[torch.Tensor, torch.Tensor]]] = {}  # (dtype, s2d)
 
     @property
     def dtype(self) -> torch.dtype:
@@ -68,7 +72,7 @@ class FastTableIExtractor(TableIExtractor):
         if self.frozen == "trunk":
             return self.inference(x)
         with torch.autocast("cpu", dtype=torch.bfloat16, enabled=self.bf16):
-            for i, (conv, bn, relu, pool) in enumerate(self.blocks):
+            for i, (conv, bn, relu, pool) in enumerate(map(_parts, self.blocks)):
                 if i == 0 and _is_s2d(x):
                     y = F.conv2d(x, kernels.s2d_weight(conv.weight), conv.bias)
                 else:
@@ -89,7 +93,7 @@ class FastTableIExtractor(TableIExtractor):
         pool_relu = kernels.pool_relu if self.use_kernels else _pool_relu
         if folded is None:
             folded = self.folded_weights(s2d=_is_s2d(x))
-        for (weight, bias), (conv, _, _, _) in zip(folded, self.blocks, strict=True):
+        for (weight, bias), (conv, _, _, _) in zip(folded, map(_parts, self.blocks), strict=True):
             x = pool_relu(F.conv2d(x, weight, bias, 1 if weight.shape[1] == 12 else conv.stride))
         return x
 
@@ -104,10 +108,10 @@ class FastTableIExtractor(TableIExtractor):
             return self._folded[key]
         if self.fused:  # one C pass; torch's fold below stays the unfused path's, to the bit
             folded = [kernels.conv_weights(conv, self.dtype, s2d=s2d and i == 0, bn=bn)
-                      for i, (conv, bn, _, _) in enumerate(self.blocks)]
+                      for i, (conv, bn, _, _) in enumerate(map(_parts, self.blocks))]
         else:
             with torch.no_grad():
-                folded = [_fold_bn(conv, bn) for conv, bn, _, _ in self.blocks]
+                folded = [_fold_bn(conv, bn) for conv, bn, _, _ in map(_parts, self.blocks)]
                 if s2d:
                     folded[0] = (kernels.s2d_weight(folded[0][0]), folded[0][1])
                 folded = [(w.to(self.dtype), b.to(self.dtype)) for w, b in folded]
@@ -119,15 +123,23 @@ class FastTableIExtractor(TableIExtractor):
         self._folded.clear()
 
 
+def _parts(block: nn.Sequential) -> Block:
+    """A block's conv, batch norm, relu and pool, typed (TableINet's blocks)."""
+    conv, bn, relu, pool = block
+    return cast(Block, (conv, bn, relu, pool))
+
+
 def _is_s2d(x: torch.Tensor) -> bool:
     return x.shape[1] == 12  # Table I's input has 3 channels; prepare() makes 12 of them when fused
 
 
 def _fold_bn(conv: nn.Conv2d, bn: nn.BatchNorm2d) -> tuple[torch.Tensor, torch.Tensor]:
     """The weight and bias of the conv computing bn(conv(x)) with batch norm's running statistics."""
-    scale = bn.weight / torch.sqrt(bn.running_var + bn.eps)
+    mean, var, bias = bn.running_mean, bn.running_var, conv.bias
+    assert mean is not None and var is not None and bias is not None  # Table I's, as TableINet builds them
+    scale = bn.weight / torch.sqrt(var + bn.eps)
     weight = (conv.weight * scale.reshape(-1, 1, 1, 1)).contiguous(memory_format=torch.channels_last)
-    return weight, (conv.bias - bn.running_mean) * scale + bn.bias
+    return weight, (bias - mean) * scale + bn.bias
 
 
 def _pool_relu(x: torch.Tensor) -> torch.Tensor:

@@ -1,6 +1,8 @@
 """The paper's Table I CNN (under 70k parameters), laid out so the authors' Keras weights load unchanged."""
 from __future__ import annotations
 
+from typing import Protocol
+
 import torch
 from torch import nn
 
@@ -42,7 +44,13 @@ def count_parameters(module: nn.Module) -> int:
     return sum(p.numel() for p in module.parameters())
 
 
-def standalone_net(extractor: nn.Module, output: nn.Module) -> TableINet:
+class TableITrunk(Protocol):
+    """An extractor carrying Table I's convolutions and hidden dense layers (agents.extractors.TableIExtractor)."""
+    features: nn.Sequential
+    hidden: nn.Sequential
+
+
+def standalone_net(extractor: TableITrunk, output: nn.Module) -> TableINet:
     """A standalone TableINet (eval mode) carrying the weights of an SB3 policy built on Table I: the features
     and the two hidden dense layers of its ``extractor`` (``.features``, ``.hidden``), and its ``output`` layer
     (a DQN's ``q_net``, a PPO policy's ``action_net``) as the last dense layer. Its input is the policy's:

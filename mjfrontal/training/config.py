@@ -37,6 +37,23 @@ AUTO_FLAGS = ("bf16", "target_cache", "fused", "native")
 
 
 @dataclass(frozen=True)
+class SpeedPath:
+    """A resolved config's speed settings, every one decided (:meth:`DQNConfig.speed`): FastDoubleDQN's flags
+    and the torch thread count."""
+    bf16: bool
+    target_cache: bool
+    fused: bool
+    td_thread: bool
+    native: bool
+    torch_threads: int
+
+    def flags(self) -> dict[str, bool]:
+        """FastDoubleDQN's keyword arguments."""
+        return {"bf16": self.bf16, "target_cache": self.target_cache, "fused": self.fused,
+                "td_thread": self.td_thread, "native": self.native}
+
+
+@dataclass(frozen=True)
 class DQNConfig:
     preset: str = "custom"
     total_steps: int = 150_000
@@ -168,9 +185,17 @@ class DQNConfig:
             fused=(accel.kernels_available() and self.freeze == "none") if self.fused is None else self.fused)
         if resolved.native is None:
             native = (not resolved.augment_shift and resolved.freeze == "none"
-                      and accel.native_default(resolved.fused, resolved.target_cache))
+                      and accel.native_default(bool(resolved.fused), bool(resolved.target_cache)))
             resolved = resolved.replace(native=native)
         return resolved
+
+    def speed(self) -> SpeedPath:
+        """The speed settings of a resolved config; an unresolved one (an auto setting left None) is refused."""
+        names = [f.name for f in dataclasses.fields(SpeedPath)]
+        undecided = [name for name in names if getattr(self, name) is None]
+        if undecided:
+            raise ValueError(f"{', '.join(undecided)} not decided: pass config.resolved(), not the config")
+        return SpeedPath(**{name: getattr(self, name) for name in names})
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

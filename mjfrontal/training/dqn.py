@@ -21,7 +21,9 @@ import shutil
 import time
 import warnings
 from contextlib import closing
+from functools import partial
 from pathlib import Path
+from typing import Any
 
 import torch
 from stable_baselines3.common.callbacks import BaseCallback
@@ -77,8 +79,7 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
         exploration_initial_eps=config.exploration_initial_eps, exploration_final_eps=config.exploration_final_eps,
         max_grad_norm=math.inf if config.max_grad_norm is None else config.max_grad_norm,
         policy_kwargs=policy_kwargs, seed=config.seed, device="cpu", verbose=0,
-        bf16=config.bf16, target_cache=config.target_cache, fused=config.fused, td_thread=config.td_thread,
-        native=config.native, huber_delta=config.huber_delta,
+        **config.speed().flags(), huber_delta=config.huber_delta,
         augment=RandomShift(config.augment_shift) if config.augment_shift else None)
     for module in model.policy.modules():
         if isinstance(module, nn.BatchNorm2d):
@@ -94,12 +95,14 @@ def make_model(config: DQNConfig, env) -> FastDoubleDQN:
 class TrainingCallback(BaseCallback):
     """Progress bar, per-episode log, and every ``eval_every`` steps: checkpoint, protocol evaluation, best."""
 
+    model: FastDoubleDQN
+    pbar: tqdm  # from the training's start
+
     def __init__(self, run: Run, progress: bool):
         super().__init__()
         self.run, self.progress = run, progress
-        self.pbar = None
         self._pending = 0
-        self._last_t = self._last_step = None
+        self._last_t, self._last_step = 0.0, 0  # set at the training's start
 
     def _on_training_start(self) -> None:
         self.pbar = tqdm(total=self.run.config.total_steps, initial=self.num_timesteps, unit="step",
@@ -149,8 +152,9 @@ class Run:
         self.log = CsvTable(out_dir / "log.csv", LOG_FIELDS)
         self.table3 = CsvTable(out_dir / "table3.csv", TABLE3_FIELDS)
         tables = [self.log, self.table3]
-        protocol = dict(splits=("train", "test"), episodes=config.eval_episodes, seed=config.eval_seed,
-                        steps=config.eval_steps, backend=config.backend, reward=config.reward, target=config.target)
+        protocol: dict[str, Any] = dict(
+            splits=("train", "test"), episodes=config.eval_episodes, seed=config.eval_seed, steps=config.eval_steps,
+            backend=config.backend, reward=config.reward, target=config.target)
         self.scalars = Scalars(out_dir / "tb", purge_step=None if resume_step is None else resume_step + 1)
         self.evals = Evaluations(out_dir, self.table3, self._line, progress, self.scalars, select=config.select_on,
                                  faces=faces, **protocol)
@@ -158,8 +162,9 @@ class Run:
         if real_faces is not None:
             table = CsvTable(out_dir / "real_hpid.csv", REAL_FIELDS)
             tables.append(table)
+            train_only: dict[str, Any] = {**protocol, "splits": ("train",)}
             self.real = Evaluations(out_dir, table, lambda row: table3_line(row, f"real {int(row['step']):,}"),
-                                    progress, select=None, faces=real_faces, **(protocol | {"splits": ("train",)}))
+                                    progress, select=None, faces=real_faces, **train_only)
         if resume_step is not None:
             for table in tables:
                 table.truncate(resume_step)
@@ -215,11 +220,13 @@ class Run:
                 continue
             table = CsvTable(self.out / name, evals.table.fields)
             table.truncate(-1)  # one row, this average's
-            scored = Evaluations(self.out, table, lambda row, label=label: table3_line(row, label), evals.progress,
-                                 select=None, **evals.protocol)
+            scored = Evaluations(self.out, table, partial(table3_line, label=label), evals.progress, select=None,
+                                 **evals.protocol)
             rows.append(scored.run(steps[-1], QNetworkAgent(net, rgb01_preprocess, name="D-RL average")))
         key = f"{self.config.select_on}_reward"
-        if rows[0][key] < self.evals.best_row()[key]:
+        best = self.evals.best_row()
+        assert best is not None  # steps holds trained checkpoints
+        if rows[0][key] < best[key]:
             return None
         self.evals.keep_as_best(path)
         return rows[0]
@@ -340,7 +347,7 @@ def train_dqn(config: DQNConfig, faces, out_dir: str | os.PathLike, resume: bool
     write_records(out_dir, records)
 
     started = time.perf_counter()
-    with torch_threads(config.torch_threads), closing(make_env(config, faces)) as env:
+    with torch_threads(config.speed().torch_threads), closing(make_env(config, faces)) as env:
         model = make_model(config, env)
         start_step = None
         if resume:

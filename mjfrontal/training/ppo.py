@@ -20,6 +20,7 @@ import time
 from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -138,16 +139,20 @@ def make_ppo(config: PPOConfig, env) -> PPO:
                                "log_std_init": config.log_std_init})
     if config.init_from:
         load_trunk(model.policy.features_extractor, config.init_from)
-    model.policy.to(memory_format=torch.channels_last)
-    model.policy.features_extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
+    model.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stubs omit it
+    extractor = cast(FastTableIExtractor, model.policy.features_extractor)  # policy_kwargs' class
+    extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
     return model
 
 
 class _Progress(BaseCallback):
+    model: PPO
+    pbar: tqdm  # from the training's start
+
     def __init__(self, run: _Run, progress: bool):
         super().__init__()
-        self.run, self.progress, self.pbar = run, progress, None
-        self._t = self._step = None
+        self.run, self.progress = run, progress
+        self._t, self._step = 0.0, 0  # set at the training's start
 
     def _on_training_start(self) -> None:
         self.pbar = tqdm(total=self.run.config.total_steps, unit="step", desc="PPO", disable=not self.progress,
@@ -159,7 +164,7 @@ class _Progress(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         now, step = time.perf_counter(), self.num_timesteps
-        rewards = [ep["r"] for ep in self.model.ep_info_buffer]
+        rewards = [ep["r"] for ep in self.model.ep_info_buffer or ()]
         row = {"step": step, "episode_reward": float(np.mean(rewards)) if rewards else float("nan"),
                "steps_per_s": (step - self._step) / max(now - self._t, 1e-9)}
         self.run.log.append(row)
@@ -226,6 +231,8 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         run = _Run(config, faces, out, progress)
         model.learn(total_timesteps=config.total_steps, callback=_Progress(run, progress))
         seconds = time.perf_counter() - started
+        best = run.evals.best_row()
+        assert best is not None  # the run's end was evaluated
         return {"out_dir": str(out), "steps": model.num_timesteps, "seconds": seconds,
                 "steps_per_s": model.num_timesteps / seconds, "evals": run.evals.table.rows(),
-                "best": {"step": int(run.evals.best_row()["step"]), "path": str(out / "best.safetensors")}}
+                "best": {"step": int(best["step"]), "path": str(out / "best.safetensors")}}
