@@ -47,7 +47,7 @@ class ConvBlocksTraining:
         self.blocks, self.dtype, self.s2d = blocks, dtype, s2d
         self._saved = None
         self._stats = []
-        self.saved_shape = None
+        self.saved_shape: tuple[int, ...] | None = None
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """The last block's output (channels-last, conv dtype), batch statistics; nothing requires grad."""

@@ -14,6 +14,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 from stable_baselines3 import DQN
+from stable_baselines3.common.buffers import ReplayBuffer
 from torch import nn
 
 
@@ -24,6 +25,8 @@ class DoubleDQN(DQN):
     gradient clipping off. ``pop_train_stats()`` gives the mean loss and mean Q (keras-rl's ``mean_q``: the
     batch mean of max_a Q(s, a) of the training forward) over the updates since the last call.
     """
+
+    replay_buffer: ReplayBuffer  # made by _setup_model, before any use
 
     def __init__(self, *args, huber_delta: float = 1.0, **kwargs):
         self.huber_delta = huber_delta

@@ -6,8 +6,8 @@ from typing import cast
 
 import torch
 from gymnasium import spaces
-from torch import nn
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
 
 from .network import TableINet
 

@@ -15,13 +15,16 @@ from __future__ import annotations
 
 import sys
 from concurrent.futures import ThreadPoolExecutor
+from typing import cast
 
 import numpy as np
 import torch
 import torch.nn.functional as F
+from gymnasium import spaces
 from stable_baselines3 import DQN
 from stable_baselines3.common.type_aliases import ReplayBufferSamples
-from stable_baselines3.dqn.policies import CnnPolicy
+from stable_baselines3.dqn.policies import CnnPolicy, QNetwork
+from torch import nn
 
 from ..accel import cpp_update, kernels
 from ..accel.backward import ConvBlocksTraining, DenseTraining
@@ -49,17 +52,17 @@ class FastCnnPolicy(CnnPolicy):
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = False):
         """SB3's predict; for a batch of uint8 images with the native extractor, the greedy actions come
         straight from cpp_update.q_values, without SB3's ~0.15 ms of observation checks and conversions."""
-        extractor = self.q_net.features_extractor
+        extractor = _extractor(self.q_net)
         if not (getattr(extractor, "native", False) and isinstance(observation, np.ndarray)
                 and observation.dtype == np.uint8 and observation.shape[1:] == self.observation_space.shape
                 and observation.ndim == 4):
             return super().predict(observation, state, episode_start, deterministic)
         self.set_training_mode(False)
         q = cpp_update.q_values(torch.from_numpy(observation), self.q_net)
-        return q.argmax(dim=1).numpy().reshape((-1, *self.action_space.shape)), state
+        return q.argmax(dim=1).numpy().reshape(-1), state  # (-1, *shape): a Discrete action space's is ()
 
     def _predict(self, obs, deterministic: bool = True) -> torch.Tensor:
-        extractor = self.q_net.features_extractor
+        extractor = _extractor(self.q_net)
         if not (getattr(extractor, "fused", False) and obs.dtype == torch.uint8):
             return super()._predict(obs, deterministic)
         if extractor.native:  # the same ops, in one C++ call
@@ -69,6 +72,11 @@ class FastCnnPolicy(CnnPolicy):
 
 def fast_policy_kwargs() -> dict:
     return table_i_policy_kwargs() | {"features_extractor_class": FastTableIExtractor}
+
+
+def _extractor(net: QNetwork) -> FastTableIExtractor:
+    """A Q-network's extractor: a FastTableIExtractor in the fast DQN (FastDoubleDQN._setup_model checks it)."""
+    return cast(FastTableIExtractor, net.features_extractor)
 
 
 class _TorchThreadPool(ThreadPoolExecutor):
@@ -124,16 +132,17 @@ class FastDoubleDQN(DoubleDQN):
 
     def _setup_model(self) -> None:
         super()._setup_model()
-        self.policy.to(memory_format=torch.channels_last)
+        self.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stubs omit it
         for net in (self.q_net, self.q_net_target):
-            if not isinstance(net.features_extractor, FastTableIExtractor):
+            extractor = net.features_extractor
+            if not isinstance(extractor, FastTableIExtractor):
                 raise ValueError("FastDoubleDQN needs the FastTableIExtractor (fast_policy_kwargs())")
             # both change only where invalidate_caches is called
-            net.features_extractor.bf16, net.features_extractor.fused = self.bf16, self.fused
-            net.features_extractor.cache_folded = True
+            extractor.bf16, extractor.fused = self.bf16, self.fused
+            extractor.cache_folded = True
         if self.fused:
             kernels.require("fused=True")
-        extractor = self.q_net.features_extractor
+        extractor = _extractor(self.q_net)
         self._conv_training = self._dense_training = None
         if self.fused:
             self._conv_training = ConvBlocksTraining(extractor.blocks, extractor.dtype, s2d=True)
@@ -153,7 +162,7 @@ class FastDoubleDQN(DoubleDQN):
         if not self.policy.normalize_images:
             raise ValueError("FastDoubleDQN expects uint8 image observations scaled by 1/255 (normalize_images=True)")
         n = self.replay_buffer.buffer_size
-        self._tq = torch.zeros(n, int(self.action_space.n))
+        self._tq = torch.zeros(n, int(cast(spaces.Discrete, self.action_space).n))  # SB3's DQN checks it
         self._tq_valid = np.zeros(n, dtype=bool)
 
     def freeze(self, part: str) -> None:
@@ -164,7 +173,7 @@ class FastDoubleDQN(DoubleDQN):
             raise ValueError(f"freeze must be one of {FREEZE}, got {part!r}")
         if part != "none" and (self.fused or self.native):
             raise ValueError("a frozen part needs fused=False and native=False")
-        extractor = self.q_net.features_extractor
+        extractor = _extractor(self.q_net)
         extractor.features.requires_grad_(part == "none")
         extractor.hidden.requires_grad_(part != "trunk")
         extractor.frozen = part
@@ -176,7 +185,7 @@ class FastDoubleDQN(DoubleDQN):
             self._tq_valid[:] = False
         for net, flag in ((self.q_net, online), (self.q_net_target, target)):
             if flag:
-                net.features_extractor.invalidate_folded()
+                _extractor(net).invalidate_folded()
 
     def _excluded_save_params(self) -> list[str]:
         # a thread pool does not pickle (SB3's save); the conv trainer holds the policy's modules
@@ -199,9 +208,9 @@ class FastDoubleDQN(DoubleDQN):
     def _q_train(self, obs: torch.Tensor) -> torch.Tensor:
         """The online network's training forward on uint8 observations (batch statistics). With ``fused``
         it runs outside autograd (accel.backward) and :meth:`_fused_backward` gives the gradients."""
-        extractor = self.q_net.features_extractor
+        extractor = _extractor(self.q_net)
         x = extractor.prepare(obs)
-        if self._conv_training is None:
+        if self._conv_training is None or self._dense_training is None:  # (both set with fused)
             return self.q_net.q_net(extractor.train_features(x))
         maps = self._conv_training.forward(x)
         return self._dense_training.forward(flatten_maps(maps))
@@ -210,18 +219,21 @@ class FastDoubleDQN(DoubleDQN):
     def _fused_backward(self, q_all: torch.Tensor, actions: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         """The loss of the fused forward and every parameter's gradient: autograd's backward formulas
         for the Huber loss and the gather, then the dense and conv stacks'."""
+        assert self._conv_training is not None and self._dense_training is not None  # fused
         q = q_all.gather(1, actions)
         loss = F.huber_loss(q, target, delta=self.huber_delta)
         grad_q = torch.ops.aten.huber_loss_backward(torch.ones_like(loss), q, target, 1, self.huber_delta)  # 1: mean
         grad = self._dense_training.backward(torch.zeros_like(q_all).scatter_add_(1, actions, grad_q))
-        n, c, h, w = self._conv_training.saved_shape
+        shape = self._conv_training.saved_shape
+        assert shape is not None  # the fused forward's
+        n, c, h, w = shape
         self._conv_training.backward(grad.reshape(n, h, w, c).permute(0, 3, 1, 2), pool=self._td_pool)
         return loss
 
     @torch.no_grad()
     def _q_eval(self, net, obs: torch.Tensor, folded: list | None = None) -> torch.Tensor:
         """``net``'s inference forward on uint8 observations (running statistics, whatever the mode)."""
-        extractor = net.features_extractor
+        extractor = _extractor(net)
         return net.q_net(extractor.inference(extractor.prepare(obs), folded))
 
     def _sample(self, inds: np.ndarray):
@@ -270,7 +282,7 @@ class FastDoubleDQN(DoubleDQN):
     def _td_job(self, inds: np.ndarray, batch, folded: list | None) -> torch.Tensor:
         cached = self._cached_target_q(inds) if self.target_cache else None
         if folded is None:
-            folded = self.q_net.features_extractor.folded_weights(s2d=self.fused)
+            folded = _extractor(self.q_net).folded_weights(s2d=self.fused)
         return self.td_target(batch.next_observations, batch.rewards, batch.dones, cached, folded)
 
     def _train(self, gradient_steps: int, batch_size: int) -> None:
@@ -290,7 +302,7 @@ class FastDoubleDQN(DoubleDQN):
             # The target needs the online network's inference weights as they are before this update's
             # training forward moves its running statistics. The fused forward leaves them for
             # commit_running_stats, so the target job folds them itself; otherwise fold them now.
-            folded = None if self.fused else self.q_net.features_extractor.folded_weights()
+            folded = None if self.fused else _extractor(self.q_net).folded_weights()
             if self._td_pool is not None:  # on another thread, the target is then the same as in order
                 pending = self._td_pool.submit(self._td_job, inds, batch, folded)
             else:
@@ -301,6 +313,7 @@ class FastDoubleDQN(DoubleDQN):
                 target = pending.result()
             self.policy.optimizer.zero_grad(set_to_none=True)
             if self.fused:
+                assert self._conv_training is not None  # made with fused
                 self._conv_training.commit_running_stats()
                 loss = self._fused_backward(q_all, batch.actions.long(), target)
             else:
@@ -323,9 +336,11 @@ class FastDoubleDQN(DoubleDQN):
         missing = np.unique(inds[~self._tq_valid[inds]])
         target = []
         if missing.size:  # the cache's missing entries are evaluated there with the target's folded weights
-            target = [t for pair in self.q_net_target.features_extractor.folded_weights(s2d=True) for t in pair]
+            target = [t for pair in _extractor(self.q_net_target).folded_weights(s2d=True) for t in pair]
             target += cpp_update.dense_parameters(self.q_net_target)
-        bn = self.q_net.features_extractor.blocks[0][1]
+        bn = cast(nn.BatchNorm2d, _extractor(self.q_net).blocks[0][1])
+        momentum = bn.momentum
+        assert momentum is not None  # make_model sets the config's
         params = cpp_update.trained_parameters(self.q_net)
         optimizer = self.policy.optimizer
         state = optimizer.kernel_state(params) if step and isinstance(optimizer, FusedRMSprop) else None
@@ -337,7 +352,7 @@ class FastDoubleDQN(DoubleDQN):
             dones=torch.from_numpy(dones.reshape(-1, 1)), inds=torch.from_numpy(inds),
             missing=torch.from_numpy(missing), tq=self._tq, online=cpp_update.online_tensors(self.q_net),
             target=target, stats=self._stats, gamma=self.gamma, huber_delta=self.huber_delta, bn_eps=bn.eps,
-            bn_momentum=bn.momentum, conv_bf16=self.bf16, threaded=self._td_pool is not None)
+            bn_momentum=momentum, conv_bf16=self.bf16, threaded=self._td_pool is not None)
         if state is not None:
             args.square_avgs, args.steps, args.lr, args.alpha, args.rms_eps = state
         loss, *grads = cpp_update.dqn_update(args)
