@@ -18,11 +18,11 @@ class RandomShift:
         if isinstance(pad, bool) or not isinstance(pad, int) or not 1 <= pad <= 16:
             raise ValueError(f"RandomShift pad must be an int in [1, 16] pixels, got {pad!r}")
         self.pad = pad
-        self._crop = None
+        self._crop: K.RandomCrop | None = None
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         if self._crop is None:
-            self._crop = K.RandomCrop(tuple(obs.shape[-2:]), padding=self.pad, padding_mode="replicate")
+            self._crop = K.RandomCrop((obs.shape[-2], obs.shape[-1]), padding=self.pad, padding_mode="replicate")
         # whole-pixel shifts of whole-valued pixels: the crop is exact, and rounds back to the same uint8
         return self._crop(obs.to(torch.float32)).round_().to(torch.uint8)
 

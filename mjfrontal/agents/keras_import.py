@@ -35,7 +35,7 @@ def load_keras_weights(path: str | os.PathLike) -> TableINet:
         conv_layers = [m for m in net.features if isinstance(m, torch.nn.Conv2d)]
         bn_layers = [m for m in net.features if isinstance(m, torch.nn.BatchNorm2d)]
         dense_layers = [m for m in net.head if isinstance(m, torch.nn.Linear)]
-        state = {}
+        state: dict[torch.nn.Module, dict[str, np.ndarray]] = {}
         for name, conv in zip(_CONVS, conv_layers, strict=True):
             kernel = _weight(group, path, name, "kernel", (*conv.kernel_size, conv.in_channels, conv.out_channels))
             state[conv] = {"weight": kernel.transpose(3, 2, 0, 1), "bias": _weight(group, path, name, "bias",

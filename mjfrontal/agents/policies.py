@@ -20,7 +20,7 @@ from .network import keras_preprocess
 class Agent(Protocol):
     name: str
 
-    def act(self, obs: np.ndarray, info: dict) -> int: ...
+    def act(self, obs: np.ndarray, info: dict) -> int | np.ndarray: ...  # a discrete action or a rate vector
 
 
 class StayAgent:

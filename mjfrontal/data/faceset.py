@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import hashlib
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -26,6 +27,8 @@ class FaceSet:
     source: str
     heads: tuple | None = None  # procedural sets: the HeadParams of each series, for live 3D rendering
     train_persons: int | None = None
+    if TYPE_CHECKING:  # not a field: made by __post_init__
+        grid: np.ndarray
 
     def __post_init__(self):
         if self.crops.ndim != 5 or self.crops.shape[1:] != (len(POSE_INDEX), *OBS_SHAPE):

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+from typing import Any
 
 import cv2
 import gymnasium as gym
@@ -218,7 +219,7 @@ class FrontalShotBase(gym.Env):
         self.tilt, self.pan = relative_pose(tilt, pan, self.head_tilt, self.head_pan)
 
     def _info(self, flight: dict | None = None) -> dict:
-        info = {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
+        info: dict[str, Any] = {"tilt": self.tilt, "pan": self.pan, "error": self.error(self.tilt, self.pan),
                 "series": self.series, "subject": person_of(self.series),
                 "drone_tilt": self.drone_tilt, "drone_pan": self.drone_pan,
                 "head_tilt": self.head_tilt, "head_pan": self.head_pan}
@@ -265,7 +266,8 @@ def _detector_crop(crop: str, backend_name: str, backend: Backend, fallback: str
         raise TypeError(expected)
     if len(aim_error) != 2:
         raise ValueError(expected)
-    aim = tuple(check_real(v, f"aim_error[{i}]", (0.0, 30.0)) for i, v in enumerate(aim_error))
+    bias, jitter = (check_real(v, f"aim_error[{i}]", (0.0, 30.0)) for i, v in enumerate(aim_error))
+    aim = (bias, jitter)
     if crop == "annotated":
         return None
     if backend_name == "lookup":

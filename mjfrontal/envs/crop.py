@@ -19,10 +19,15 @@ are those of the annotated mode with the same seed.
 """
 from __future__ import annotations
 
+from typing import TYPE_CHECKING, Any, cast
+
 import numpy as np
 
 from ..data.crops import check_crop
 from ..data.grid import OBS_SHAPE
+
+if TYPE_CHECKING:
+    from ..data.detector import Detection
 
 AIM_ERROR = (1.5, 0.5)  # deg: per-episode bias, per-frame jitter (standard deviations per axis)
 
@@ -37,22 +42,29 @@ class DetectorCrop:
         self.backend, self.fallback, self.aim_error = backend, fallback, tuple(float(v) for v in aim_error)
         self.detector = FaceDetector()
         self.rng: np.random.Generator | None = None
-        self.box, self.bias, self.frame = None, (0.0, 0.0), None
-        self.last = {"crop": "blank", "face_box": None, "face_score": None}
+        self.box: Detection | None = None
+        self.bias, self.frame = (0.0, 0.0), None
+        self.last: dict[str, Any] = {"crop": "blank", "face_box": None, "face_score": None}
 
     def seed(self, env_rng: np.random.Generator) -> None:
         """A fresh aiming-error generator, spawned from the env's seed sequence (its draws left untouched)."""
-        self.rng = np.random.default_rng(env_rng.bit_generator.seed_seq.spawn(1)[0])
+        seed_seq = cast(np.random.SeedSequence, env_rng.bit_generator.seed_seq)  # gymnasium seeds with one
+        self.rng = np.random.default_rng(seed_seq.spawn(1)[0])
+
+    def _generator(self) -> np.random.Generator:
+        if self.rng is None:
+            raise RuntimeError("DetectorCrop.seed(env_rng) first: its aiming errors come from the env's seed")
+        return self.rng
 
     def reset(self) -> None:
         """A new episode: no box found yet, a new aiming bias."""
-        bias = self.rng.normal(0.0, self.aim_error[0], 2) if self.aim_error[0] > 0 else np.zeros(2)
+        bias = self._generator().normal(0.0, self.aim_error[0], 2) if self.aim_error[0] > 0 else np.zeros(2)
         self.box, self.bias = None, (float(bias[0]), float(bias[1]))
 
     def observation(self) -> np.ndarray:
         from ..data.detector import crop_box
 
-        jitter = self.rng.normal(0.0, self.aim_error[1], 2) if self.aim_error[1] > 0 else np.zeros(2)
+        jitter = self._generator().normal(0.0, self.aim_error[1], 2) if self.aim_error[1] > 0 else np.zeros(2)
         self.frame = frame = self.backend.wide_frame(self.bias[0] + jitter[0], self.bias[1] + jitter[1])
         found = self.detector(frame)
         if found is not None:

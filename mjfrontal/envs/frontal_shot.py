@@ -114,4 +114,4 @@ def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.G
     value = check_real(options[key], f"reset option {key!r}")
     if value not in index:
         raise ValueError(f"reset option {key!r} must be one of the grid values {sorted(index)}, got {options[key]!r}")
-    return index[value]
+    return index[int(value)]  # a grid value: a whole number

@@ -23,6 +23,7 @@ import shutil
 import warnings
 import zipfile
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -108,7 +109,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
     save_file(_optimizer_tensors(model.policy.optimizer), str(tmp / "optimizer.safetensors"))
 
     buffer = model.replay_buffer
-    np_state = np.random.get_state(legacy=True)
+    np_state = cast(tuple, np.random.get_state(legacy=True))  # legacy: ("MT19937", keys, pos, has_gauss, gauss)
     # only the filled entries: the rest are zeros, never sampled (an early checkpoint of a large buffer is small)
     n = _filled(buffer.buffer_size, buffer.pos, buffer.full)
     arrays = {name: getattr(buffer, name)[:n] for name in BUFFER_ARRAYS}

@@ -200,7 +200,8 @@ class _Run:
             return
         self.evaluated = step // self.config.eval_every
         # (the copy's construction draws its initial weights from the run's torch RNG, as it always has)
-        net = standalone_net(model.policy.pi_features_extractor, model.policy.action_net)
+        extractor = cast(FastTableIExtractor, model.policy.pi_features_extractor)  # policy_kwargs' class
+        net = standalone_net(extractor, model.policy.action_net)
         save_rate_net(net, self.evals.weights_path(step), step=str(step), algorithm="PPO",
                       backend=self.config.backend)
         self.evals.run(step, RateAgent(net, f"PPO step {step}"))

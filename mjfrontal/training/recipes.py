@@ -263,6 +263,7 @@ def _fit_trunk(recipe: Recipe, config, faces, out: Path, progress: bool) -> Path
     from ..agents.pose import PoseConfig
     from .trunk import pose_trunk
 
+    assert recipe.trunk is not None  # a recipe with a trunk stage
     trunk_config = PoseConfig(**{**recipe.trunk, "seed": config.seed})
     return pose_trunk(faces, out / TRUNK_FILE, trunk_config, progress=progress,
                       threads=config.resolved().torch_threads)
