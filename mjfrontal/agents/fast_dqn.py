@@ -111,7 +111,7 @@ class FastDoubleDQN(DoubleDQN):
     thread runs the training forward: they read the same weights, so the target is the same as in order.
     ``native``: with ``fused`` and ``target_cache``, each update is one C++ call (:mod:`mjfrontal.accel.cpp_update`,
     the same ops and kernels to the bit, its own worker thread for ``td_thread``).
-    Each flag is True or False: :meth:`DQNConfig.resolved <mjfrontal.training.config.DQNConfig.resolved>` decides
+    Each flag is True or False: ``DQNConfig.resolved()`` (:mod:`mjfrontal.training.config`) decides
     the automatic ones. ``fused`` or ``native`` asked for where their C++ code does not build is an error naming
     what to install.
     """
