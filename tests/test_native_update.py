@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from mjfrontal.accel import cpp_update
+from mjfrontal.agents.fast_dqn import FastDoubleDQN
 from mjfrontal.training.config import get_preset, torch_threads
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -67,8 +68,10 @@ def test_native_refuses_what_it_does_not_run(synthetic_faces):
     try:
         with pytest.raises(ValueError, match="native needs fused and target_cache"):
             make_model(config, env)
+        with pytest.raises(ValueError, match=r"native not decided: pass config.resolved\(\), not the config"):
+            make_model(config.replace(native=None), env)  # the auto setting is resolved()'s to decide
         with pytest.raises(ValueError, match=r"native must be True or False, got None \(DQNConfig.resolved\(\)"):
-            make_model(config.replace(native=None), env)  # the auto setting is the config's to decide
+            FastDoubleDQN("CnnPolicy", env, native=None)  # nor does the agent decide it
         model = make_model(config.replace(fused=True), env)
         model.q_net.features_extractor.blocks[1][0].stride = (2, 2)
         with pytest.raises(ValueError, match="Table I's network"):
