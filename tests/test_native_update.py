@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from mjfrontal.accel import cpp_update
+from mjfrontal.agents.fast_dqn import FastDoubleDQN
 from mjfrontal.training.config import get_preset, torch_threads
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -37,9 +38,10 @@ def test_native_update_is_the_python_fused_update_bit_for_bit(synthetic_faces, t
     # 300 smoke steps: 200 updates, two target updates (the cache refilled), greedy actions from the C++ side
     python, cpp = (_trained(synthetic_faces, 300, td_thread=td_thread, native=flag) for flag in (False, True))
     assert not python.native and cpp.native
-    for (name, a), b in zip(python.policy.state_dict().items(), cpp.policy.state_dict().values()):
+    for (name, a), b in zip(python.policy.state_dict().items(), cpp.policy.state_dict().values(), strict=True):
         assert torch.equal(a, b), name
-    for p, q in zip(python.policy.optimizer.param_groups[0]["params"], cpp.policy.optimizer.param_groups[0]["params"]):
+    for p, q in zip(python.policy.optimizer.param_groups[0]["params"], cpp.policy.optimizer.param_groups[0]["params"],
+                    strict=True):
         a, b = python.policy.optimizer.state[p], cpp.policy.optimizer.state[q]
         assert torch.equal(a["square_avg"], b["square_avg"]) and torch.equal(a["step"], b["step"])
         assert torch.equal(p.grad, q.grad)
@@ -66,6 +68,10 @@ def test_native_refuses_what_it_does_not_run(synthetic_faces):
     try:
         with pytest.raises(ValueError, match="native needs fused and target_cache"):
             make_model(config, env)
+        with pytest.raises(ValueError, match=r"native not decided: pass config.resolved\(\), not the config"):
+            make_model(config.replace(native=None), env)  # the auto setting is resolved()'s to decide
+        with pytest.raises(ValueError, match=r"native must be True or False, got None \(DQNConfig.resolved\(\)"):
+            FastDoubleDQN("CnnPolicy", env, native=None)  # nor does the agent decide it
         model = make_model(config.replace(fused=True), env)
         model.q_net.features_extractor.blocks[1][0].stride = (2, 2)
         with pytest.raises(ValueError, match="Table I's network"):

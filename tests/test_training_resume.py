@@ -22,9 +22,9 @@ import torch
 from safetensors import safe_open
 from safetensors.torch import load_file
 
-from mjfrontal.training import DQNConfig, get_preset, list_checkpoints, train_dqn
 from mjfrontal.data.cache import META, seal
-from mjfrontal.training.checkpoint import CheckpointError, FILES, load_checkpoint, read_state, save_checkpoint
+from mjfrontal.training import DQNConfig, get_preset, list_checkpoints, train_dqn
+from mjfrontal.training.checkpoint import FILES, CheckpointError, load_checkpoint, read_state, save_checkpoint
 from mjfrontal.training.cli import main as train_main
 from mjfrontal.training.dqn import make_env, make_model
 
@@ -213,7 +213,7 @@ def test_replay_npz_holds_only_the_filled_entries(synthetic_faces, tmp_path):
     ckpt = list_checkpoints(tmp_path)[-1]
     env = make_env(config, synthetic_faces)
     try:
-        model = make_model(config, env)
+        model = make_model(config.resolved(), env)
         capacity = model.replay_buffer.buffer_size
         assert capacity == 5000
         with np.load(ckpt / "replay.npz", allow_pickle=False) as data:

@@ -1,8 +1,9 @@
 """Agents for the discrete env: act(obs, info) -> action index."""
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable, Protocol
+from typing import Protocol
 
 import numpy as np
 import torch
@@ -19,7 +20,7 @@ from .network import keras_preprocess
 class Agent(Protocol):
     name: str
 
-    def act(self, obs: np.ndarray, info: dict) -> int: ...
+    def act(self, obs: np.ndarray, info: dict) -> int | np.ndarray: ...  # a discrete action or a rate vector
 
 
 class StayAgent:

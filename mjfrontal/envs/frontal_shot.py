@@ -4,8 +4,8 @@ from __future__ import annotations
 import numpy as np
 from gymnasium import spaces
 
-from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..data import PANS, TILTS
+from ..data.grid import PAN_INDEX, TILT_INDEX
 from ..fields import check_integer, check_real
 from .base import FrontalShotBase
 
@@ -114,4 +114,4 @@ def _grid_index(options: dict, key: str, index: dict[int, int], rng: np.random.G
     value = check_real(options[key], f"reset option {key!r}")
     if value not in index:
         raise ValueError(f"reset option {key!r} must be one of the grid values {sorted(index)}, got {options[key]!r}")
-    return index[value]
+    return index[int(value)]  # a grid value: a whole number

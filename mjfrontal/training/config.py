@@ -14,12 +14,11 @@ import torch
 
 from .. import accel
 from ..agents.extractors import FREEZE
-from ..envs.backends import BACKENDS
 from ..data.grid import check_target
+from ..envs.backends import BACKENDS
 from ..envs.reward import VARIANTS
 from ..evaluation.protocol import PAPER_EPISODES, PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
-
 
 # The range of each number field (every one is also checked finite, of its type: see mjfrontal.fields).
 NUMBER_RULES = {
@@ -32,6 +31,26 @@ NUMBER_RULES = {
     **dict.fromkeys(("rmsprop_alpha", "bn_momentum", "exploration_initial_eps", "exploration_final_eps"), UNIT),
     "gamma": DISCOUNT, "seed": SEED, "eval_seed": SEED,
 }
+
+# The speed settings None leaves to resolved(), the one place they are decided for this machine.
+AUTO_FLAGS = ("bf16", "target_cache", "fused", "native")
+
+
+@dataclass(frozen=True)
+class SpeedPath:
+    """A resolved config's speed settings, every one decided (:meth:`DQNConfig.speed`): FastDoubleDQN's flags
+    and the torch thread count."""
+    bf16: bool
+    target_cache: bool
+    fused: bool
+    td_thread: bool
+    native: bool
+    torch_threads: int
+
+    def flags(self) -> dict[str, bool]:
+        """FastDoubleDQN's keyword arguments."""
+        return {"bf16": self.bf16, "target_cache": self.target_cache, "fused": self.fused,
+                "td_thread": self.td_thread, "native": self.native}
 
 
 @dataclass(frozen=True)
@@ -131,8 +150,12 @@ class DQNConfig:
             bad.append(f"freeze={self.freeze!r} with fused or native (a frozen part runs unfused)")
         if self.init_from is not None and not isinstance(self.init_from, str):
             bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
-        if not isinstance(self.average, bool):
-            bad.append(f"average={self.average!r} (expected True or False)")
+        for name in ("average", "td_thread"):
+            if not isinstance(getattr(self, name), bool):
+                bad.append(f"{name}={getattr(self, name)!r} (expected True or False)")
+        for name in AUTO_FLAGS:
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
+                bad.append(f"{name}={getattr(self, name)!r} (expected True, False or None for auto)")
         if self.select_on not in ("train", "test"):
             bad.append(f"select_on={self.select_on!r} (expected 'train' or 'test')")
         if bad:
@@ -148,11 +171,12 @@ class DQNConfig:
         frac = min(step / self.exploration_steps, 1.0)
         return self.exploration_initial_eps + frac * (self.exploration_final_eps - self.exploration_initial_eps)
 
-    def replace(self, **changes) -> "DQNConfig":
+    def replace(self, **changes) -> DQNConfig:
         return dataclasses.replace(self, **changes)
 
-    def resolved(self) -> "DQNConfig":
-        """The config with the auto settings decided for this machine."""
+    def resolved(self) -> DQNConfig:
+        """The config with the auto settings (None) decided for this machine: the only place they are decided.
+        FastDoubleDQN takes the resolved flags as they are."""
         resolved = self.replace(
             bf16=bf16_supported() if self.bf16 is None else self.bf16,
             torch_threads=self.torch_threads or 1,
@@ -161,15 +185,23 @@ class DQNConfig:
             fused=(accel.kernels_available() and self.freeze == "none") if self.fused is None else self.fused)
         if resolved.native is None:
             native = (not resolved.augment_shift and resolved.freeze == "none"
-                      and accel.native_default(resolved.fused, resolved.target_cache))
+                      and accel.native_default(bool(resolved.fused), bool(resolved.target_cache)))
             resolved = resolved.replace(native=native)
         return resolved
+
+    def speed(self) -> SpeedPath:
+        """The speed settings of a resolved config; an unresolved one (an auto setting left None) is refused."""
+        names = [f.name for f in dataclasses.fields(SpeedPath)]
+        undecided = [name for name in names if getattr(self, name) is None]
+        if undecided:
+            raise ValueError(f"{', '.join(undecided)} not decided: pass config.resolved(), not the config")
+        return SpeedPath(**{name: getattr(self, name) for name in names})
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict) -> "DQNConfig":
+    def from_dict(cls, data: dict) -> DQNConfig:
         names = {f.name for f in dataclasses.fields(cls)}
         if "shot" in data and "target" not in data:  # its name before, in older run folders
             data = {("target" if k == "shot" else k): v for k, v in data.items()}

@@ -15,11 +15,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from contextlib import closing
 import os
 import time
+from contextlib import closing
 from dataclasses import dataclass
 from pathlib import Path
+from typing import cast
 
 import numpy as np
 import torch
@@ -30,9 +31,9 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecTransposeImage
 from tqdm.auto import tqdm
 
 from ..agents.fast_extractor import FastTableIExtractor
+from ..agents.init_from import load_trunk, trunk_tensors
 from ..agents.network import standalone_net
 from ..agents.rates import RateAgent, save_rate_net
-from ..agents.init_from import load_trunk, trunk_tensors
 from ..envs.backends import BACKENDS
 from ..envs.base import check_look_strength
 from ..envs.continuous import FrontalShotContinuousEnv
@@ -40,7 +41,6 @@ from ..evaluation.protocol import PAPER_SEED, PAPER_STEPS
 from ..fields import AT_LEAST_1, DISCOUNT, NON_NEGATIVE, POSITIVE, SEED, UNIT, number_faults
 from .config import bf16_supported, torch_threads
 from .cycle import Evaluations
-
 from .logs import CsvTable, write_records
 
 EVAL_FIELDS = ("step", "train_reward", "train_tilt", "train_pan", "train_sign_changes", "train_reversals",
@@ -100,7 +100,7 @@ class PPOConfig:
         if bad:
             raise ValueError("invalid PPO config: " + ", ".join(bad))
 
-    def replace(self, **changes) -> "PPOConfig":
+    def replace(self, **changes) -> PPOConfig:
         return dataclasses.replace(self, **changes)
 
     def to_dict(self) -> dict:
@@ -139,16 +139,20 @@ def make_ppo(config: PPOConfig, env) -> PPO:
                                "log_std_init": config.log_std_init})
     if config.init_from:
         load_trunk(model.policy.features_extractor, config.init_from)
-    model.policy.to(memory_format=torch.channels_last)
-    model.policy.features_extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
+    model.policy.to(memory_format=torch.channels_last)  # type: ignore[call-overload]  # torch's stubs omit it
+    extractor = cast(FastTableIExtractor, model.policy.features_extractor)  # policy_kwargs' class
+    extractor.bf16 = bf16_supported() if config.bf16 is None else config.bf16
     return model
 
 
 class _Progress(BaseCallback):
-    def __init__(self, run: "_Run", progress: bool):
+    model: PPO
+    pbar: tqdm  # from the training's start
+
+    def __init__(self, run: _Run, progress: bool):
         super().__init__()
-        self.run, self.progress, self.pbar = run, progress, None
-        self._t = self._step = None
+        self.run, self.progress = run, progress
+        self._t, self._step = 0.0, 0  # set at the training's start
 
     def _on_training_start(self) -> None:
         self.pbar = tqdm(total=self.run.config.total_steps, unit="step", desc="PPO", disable=not self.progress,
@@ -160,7 +164,7 @@ class _Progress(BaseCallback):
 
     def _on_rollout_end(self) -> None:
         now, step = time.perf_counter(), self.num_timesteps
-        rewards = [ep["r"] for ep in self.model.ep_info_buffer]
+        rewards = [ep["r"] for ep in self.model.ep_info_buffer or ()]
         row = {"step": step, "episode_reward": float(np.mean(rewards)) if rewards else float("nan"),
                "steps_per_s": (step - self._step) / max(now - self._t, 1e-9)}
         self.run.log.append(row)
@@ -196,7 +200,8 @@ class _Run:
             return
         self.evaluated = step // self.config.eval_every
         # (the copy's construction draws its initial weights from the run's torch RNG, as it always has)
-        net = standalone_net(model.policy.pi_features_extractor, model.policy.action_net)
+        extractor = cast(FastTableIExtractor, model.policy.pi_features_extractor)  # policy_kwargs' class
+        net = standalone_net(extractor, model.policy.action_net)
         save_rate_net(net, self.evals.weights_path(step), step=str(step), algorithm="PPO",
                       backend=self.config.backend)
         self.evals.run(step, RateAgent(net, f"PPO step {step}"))
@@ -227,6 +232,8 @@ def train_ppo(config: PPOConfig, faces, out_dir: str | os.PathLike, progress: bo
         run = _Run(config, faces, out, progress)
         model.learn(total_timesteps=config.total_steps, callback=_Progress(run, progress))
         seconds = time.perf_counter() - started
+        best = run.evals.best_row()
+        assert best is not None  # the run's end was evaluated
         return {"out_dir": str(out), "steps": model.num_timesteps, "seconds": seconds,
                 "steps_per_s": model.num_timesteps / seconds, "evals": run.evals.table.rows(),
-                "best": {"step": int(run.evals.best_row()["step"]), "path": str(out / "best.safetensors")}}
+                "best": {"step": int(best["step"]), "path": str(out / "best.safetensors")}}
