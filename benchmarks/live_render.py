@@ -25,7 +25,7 @@ import torch
 
 from mjfrontal.data import PANS, TILTS, load_faces
 from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
-from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
+from mjfrontal.data.head_detail import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.sim import MujocoBackend
 
 

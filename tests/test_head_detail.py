@@ -6,7 +6,7 @@ import pytest
 
 import mjfrontal  # noqa: F401  (registers the ids)
 from mjfrontal.data.grid import PAN_RANGE, TILT_RANGE
-from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
+from mjfrontal.data.head_detail import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic.parts import build
 from mjfrontal.data.synthetic.procedural import ProceduralHeads
 from mjfrontal.data.synthetic.shape import geodesic

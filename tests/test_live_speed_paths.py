@@ -4,7 +4,7 @@ import mujoco  # noqa: E402
 import numpy as np
 import pytest
 
-from mjfrontal.data.heads import HEAD_DETAIL, HEAD_DETAILS
+from mjfrontal.data.head_detail import HEAD_DETAIL, HEAD_DETAILS
 from mjfrontal.data.synthetic import add_head  # mjfrontal first: it sets MUJOCO_GL before mujoco loads
 from mjfrontal.data.synthetic.mjcf import face_box_centres
 from mjfrontal.data.synthetic.studio import BACKGROUND

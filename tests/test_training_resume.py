@@ -288,7 +288,7 @@ def test_the_run_records_its_data_set_and_resumes_on_it_alone(short_run, synthet
 
 def test_resume_on_another_dataset_is_refused_on_the_command_line(synthetic_hpid, cache_dir, tmp_path):
     out = tmp_path / "run"
-    flags = ["--total-steps", "50", "--eval-every", "50", "--eval-episodes", "2"]
+    flags = ["--recipe", "default", "--total-steps", "50", "--eval-every", "50", "--eval-episodes", "2"]
     _train(out, cache_dir, *flags)  # (_command's --dataset synthetic)
     hpid = [c for c in _command(out, cache_dir, *flags, "--resume", "--total-steps", "100")]
     hpid[hpid.index("synthetic")] = "hpid"

@@ -12,7 +12,7 @@ from gymnasium import spaces
 from ..data import FaceSet, load_faces, person_of
 from ..data.crops import check_crop
 from ..data.grid import OBS_SHAPE, check_target
-from ..data.heads import check_head_detail
+from ..data.head_detail import check_head_detail
 from ..fields import check_integer, check_real, check_strength
 from .backends import BACKENDS, Backend, make_backend
 from .crop import AIM_ERROR, DetectorCrop

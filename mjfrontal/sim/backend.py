@@ -20,7 +20,7 @@ class MujocoBackend:
         heads: one procedural ``HeadParams`` per series to fly around live 3D heads (seen at the exact
             continuous pose) instead of the billboard of face images.
         head_detail: the procedural heads' level of detail (a key of
-            :data:`~mjfrontal.data.heads.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
+            :data:`~mjfrontal.data.head_detail.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
         wide: the drone camera's wide frame (``wide_frame``, for a face detector): its size and fixed field of
             view (default ``WideParams()``); its renderer is made on the first wide frame.
     """

@@ -175,7 +175,7 @@ def build_scene(faces: np.ndarray, params: SimParams | None = None,
     ``heads``: a head model (:class:`mjfrontal.data.heads.HeadModel`, or one procedural ``HeadParams`` per
     series) to fly around live 3D heads instead of the face billboard.
     ``head_detail``: the procedural heads' level of detail (a key of
-    :data:`~mjfrontal.data.heads.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
+    :data:`~mjfrontal.data.head_detail.HEAD_DETAILS`; None: their own, by default ``HEAD_DETAIL``).
     """
     params = params or SimParams()
     faces = check_faces(faces)

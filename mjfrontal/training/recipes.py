@@ -230,9 +230,10 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
         return train_ppo(config, faces, out, progress=progress, records=_record(recipe, seed, overrides))
     from .dqn import train_dqn
 
-    if stage_trunk:
-        config = config.replace(init_from=str(_fit_trunk(recipe, config, faces, out, progress)))
     resuming = resume and (out / "config.json").exists()
+    if stage_trunk:  # a run past its trunk stage resumes from its own (train_dqn checks the config it recorded)
+        trunk = out / TRUNK_FILE if resuming else _fit_trunk(recipe, config, faces, out, progress)
+        config = config.replace(init_from=str(trunk))
     return train_dqn(config, faces, out, resume=resuming, progress=progress, real_faces=real,
                      new_run_checked=not resuming, records=_record(recipe, seed, overrides))
 

@@ -5,7 +5,7 @@ head frame (origin at the head centre, face along +x, +z up). Geom masses are se
 so that a head on a moving body weighs what a head does. A scene that has its own neck passes ``neck=False``.
 ``texture`` > 0 puts procedural skin and hair textures (``texture.py``) of that strength on the skin and hair
 meshes; 0, the default, adds exactly the flat-coloured head it always did.
-``detail`` (:data:`~mjfrontal.data.heads.HEAD_DETAILS`) is the skull's level of detail and the
+``detail`` (:data:`~mjfrontal.data.head_detail.HEAD_DETAILS`) is the skull's level of detail and the
 tessellation of the model's primitives: a level other than "full" sets the spec's ``visual.quality``, which holds
 for the whole model (the live heads' render models hold their head alone).
 ``face_box_centres`` gives where the face boxes of a set of heads are centred without building them again.
@@ -18,7 +18,7 @@ from typing import NamedTuple
 import mujoco
 import numpy as np
 
-from ..heads import HEAD_DETAILS, Detail
+from ..head_detail import HEAD_DETAILS, Detail
 from .head import HeadParams
 from .parts import build
 from .texture import hair_texture, skin_texture, spherical_uv

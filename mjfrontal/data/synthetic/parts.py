@@ -8,7 +8,7 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ..heads import HEAD_DETAILS, Detail
+from ..head_detail import HEAD_DETAILS, Detail
 from .head import HeadParams
 from .shape import (
     Geometry,

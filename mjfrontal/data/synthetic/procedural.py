@@ -6,7 +6,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from ..heads import HEAD_DETAIL, check_head_detail
+from ..head_detail import HEAD_DETAIL, check_head_detail
 from .head import HeadParams
 from .mjcf import add_head, face_box_centres
 from .studio import BACKGROUND
@@ -15,7 +15,7 @@ from .studio import BACKGROUND
 @dataclass(frozen=True)
 class ProceduralHeads:
     """Series ``s`` is the procedural head ``params[s]``, as the studio photographed it for the face images, drawn
-    at the level of detail ``detail`` (a key of :data:`~mjfrontal.data.heads.HEAD_DETAILS`; the studio's
+    at the level of detail ``detail`` (a key of :data:`~mjfrontal.data.head_detail.HEAD_DETAILS`; the studio's
     photographs are "full"). The face boxes are the full heads' at every level, so the camera aims alike."""
 
     params: tuple[HeadParams, ...]

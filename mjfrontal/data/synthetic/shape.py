@@ -17,7 +17,7 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 
-from ..heads import HEAD_DETAILS, Detail
+from ..head_detail import HEAD_DETAILS, Detail
 from .head import HeadParams
 
 SUBDIVISIONS = 5
