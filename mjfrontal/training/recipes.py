@@ -20,10 +20,10 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..data.crops import CROPS
 from ..data.sources import DATASETS
 
 ALGORITHMS = ("dqn", "ppo", "pose")
-CROPS = ("annotated", "detector")
 TRUNK_FILE = "trunk.safetensors"  # the recipe's first stage, in the run folder
 RECIPE_FILE = "recipe.json"
 
@@ -101,10 +101,6 @@ class Recipe:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
-def _trunk_of(sim2real_pose_v1: str = "models/sim2real-pose-v1.safetensors") -> dict:
-    return {"init_from": sim2real_pose_v1, "freeze": "convolutions"}
-
-
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real pixel); "
            "its held-out procedural persons pick the checkpoint",
@@ -119,7 +115,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("smoke", "a few hundred DQN steps on the built-in procedural heads (for tests)", dataset="synthetic",
            preset="smoke"),
     Recipe("hpid-trunk", "the default DQN run on the real HPID from sim2real-pose-v1's trunk, convolutions "
-           "frozen (the ten-seed table)", dataset="hpid", config=_trunk_of()),
+           "frozen (the ten-seed table)", dataset="hpid",
+           config={"init_from": "models/sim2real-pose-v1.safetensors", "freeze": "convolutions"}),
     Recipe("detector", "the DQN on the HPID cropped at the face detector's boxes (37.5k steps)", dataset="hpid",
            crop="detector", config={"total_steps": 37_500, "eval_every": 12_500}),
     Recipe("ppo", "PPO (commanded tilt/pan rates) on the live procedural 3D heads", algorithm="ppo",
