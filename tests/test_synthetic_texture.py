@@ -85,15 +85,15 @@ def test_bad_texture_strength_names_the_field(value):
 
 
 def test_head_pitch_shoots_label_zero_from_below():
-    from mjfrontal.data.sim2real import RULE_24_1_GEOMETRY
     from mjfrontal.data.synthetic import subject
     from mjfrontal.data.synthetic.studio import Studio
+    from mjfrontal.training.recipes import RECIPES
 
     assert Capture(head_pitch=14).angles(0, 30) == (14.0, 30.0)
     assert Capture(tilt_gain=0.6, head_pitch=14).angles(-30, 0) == (-4.0, 0.0)
     assert Capture(tilt_curve=(9, 18, 36), head_pitch=5).angles(-15, 0) == (-4.0, 0.0)
     assert Capture(head_pitch=0.0).key() == Capture().key() and Capture(head_pitch=14).key() != Capture().key()
-    assert RULE_24_1_GEOMETRY.key() != SIM2REAL_GEOMETRY.key()
+    assert RECIPES["sim2real-24-1"].sim2real_spec().capture.key() == "d5b53bdfb5"  # rule 24-1's renders
     for bad in (31, -40, True, "14"):
         with pytest.raises(ValueError, match="head_pitch"):
             Capture(head_pitch=bad)
@@ -102,3 +102,28 @@ def test_head_pitch_shoots_label_zero_from_below():
         frame, box = pitched.render(0, 0)  # the same camera as the plain studio's at label 14
         again, same_box = plain.render(14, 0)
     assert box == same_box and np.array_equal(frame, again)
+
+
+def test_pitch_in_the_head_frame_equals_the_camera_pitch_facing_it_and_rolls_the_profile():
+    from mjfrontal.data.synthetic import subject
+    from mjfrontal.data.synthetic.studio import Studio
+
+    world, head_frame = Capture(head_pitch=14), Capture(head_pitch=14, pitch_frame="head")
+    assert head_frame.angles(0, 30) == (0.0, 30.0) and world.key() != head_frame.key()
+    assert Capture(pitch_frame="head").key() == Capture().key()  # no pitch: nothing turns
+    with pytest.raises(ValueError, match=r"Capture\.pitch_frame must be one of \('world', 'head'\), got 'neck'"):
+        Capture(head_pitch=14, pitch_frame="neck")
+    head = subject(3)
+    with Studio(head, capture=world) as lowered, Studio(head, capture=head_frame) as turned, \
+            Studio(head) as plain:
+        for tilt in (-30, 0, 15):  # facing the camera: the same photograph
+            a, box_a = lowered.render(tilt, 0)
+            b, box_b = turned.render(tilt, 0)
+            assert box_a == box_b and np.array_equal(a, b)
+        # at profile the camera stays level (its position is the unpitched one) and its up vector rolls by 14 deg
+        pos, rot = turned._camera(0, 90)
+        level, level_rot = plain._camera(0, 90)
+        np.testing.assert_allclose(pos, level, atol=1e-12)
+        roll = np.degrees(np.arccos(np.clip(rot[:, 1] @ level_rot[:, 1], -1, 1)))
+        assert abs(roll - 14) < 1e-9
+        assert not np.array_equal(turned.render(0, 90)[0], lowered.render(0, 90)[0])

@@ -42,6 +42,8 @@ class Recipe:
     :param trunk: the first stage's :class:`~mjfrontal.agents.pose.PoseConfig` fields: a pose regressor fit on
         the same set (seeded by the run's seed), whose weights start the DQN (``init_from``); None: no such stage
     :param crop: the HPID's crops: at the annotated boxes (the paper's) or at the face detector's
+    :param capture: :class:`~mjfrontal.data.synthetic.capture.Capture` fields set over the sim-to-real set's
+        (``SIM2REAL_CAPTURE``): how its procedural heads are photographed (a ``sim2real`` data set only)
     :param threads: torch threads of a pose recipe (a DQN or PPO config carries its own)
     """
     name: str
@@ -52,10 +54,12 @@ class Recipe:
     config: Mapping[str, object] = field(default_factory=dict)
     trunk: Mapping[str, object] | None = None
     crop: str = "annotated"
+    capture: Mapping[str, object] = field(default_factory=dict)
     threads: int = 1
 
     def __post_init__(self):
         object.__setattr__(self, "config", dict(self.config))  # a copy: the recipe is not changed through it
+        object.__setattr__(self, "capture", dict(self.capture))
         if self.trunk is not None:
             object.__setattr__(self, "trunk", dict(self.trunk))
         bad = [f"{name}={getattr(self, name)!r} (expected one of {choices})"
@@ -65,8 +69,21 @@ class Recipe:
             bad.append(f"trunk with algorithm={self.algorithm!r} (a pose trunk starts a DQN)")
         if self.crop == "detector" and self.dataset != "hpid":
             bad.append(f"crop='detector' with dataset={self.dataset!r} (the detector crops the HPID's frames)")
+        if self.capture and self.dataset != "sim2real":
+            bad.append(f"capture with dataset={self.dataset!r} (the capture photographs the sim-to-real set)")
         if bad:
             raise ValueError(f"invalid recipe {self.name!r}: " + ", ".join(bad))
+        if self.capture:
+            self.sim2real_spec()  # a bad capture field fails here, naming it
+
+    def sim2real_spec(self):
+        """The sim-to-real set's :class:`~mjfrontal.data.sim2real.Sim2RealSpec`, with this recipe's capture."""
+        from ..data.sim2real import SIM2REAL_CAPTURE, Sim2RealSpec
+
+        try:
+            return Sim2RealSpec(capture=dataclasses.replace(SIM2REAL_CAPTURE, **self.capture))
+        except TypeError as exc:
+            raise ValueError(f"invalid recipe {self.name!r}: capture {sorted(self.capture)}: {exc}") from None
 
     def replace(self, **changes) -> Recipe:
         return dataclasses.replace(self, **changes)
@@ -101,12 +118,21 @@ class Recipe:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+_SIM2REAL = {"config": {"select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500,
+                        "eval_every": 12_500, "average": True},
+             "trunk": {"epochs": 12}}
+# rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md)
+_LANDMARK_GEOMETRY = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
+
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real pixel); "
-           "its held-out procedural persons pick the checkpoint",
-           config={"select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500,
-                   "eval_every": 12_500, "average": True},
-           trunk={"epochs": 12}),
+           "its held-out procedural persons pick the checkpoint", **_SIM2REAL),
+    Recipe("sim2real-24-1", "the main job on rule 24-1's landmark geometry: label 0 seen from 14 deg below "
+           "(the camera lowered), the box re-placed (not adopted; docs/sim2real-recipe.md)",
+           capture=_LANDMARK_GEOMETRY, **_SIM2REAL),
+    Recipe("sim2real-24-2", "the main job on rule 24-2's geometry: rule 24-1's with the head pitched 14 deg chin "
+           "up in its own frame, so that profiles roll instead of being seen from below",
+           capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}, **_SIM2REAL),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
            dataset="hpid"),
     Recipe("paper", "the authors' DQN setting (800k steps) on the real HPID, best on train", dataset="hpid",
@@ -176,7 +202,7 @@ def load_data(recipe: Recipe, hpid: str | os.PathLike | None = None, cache_dir=N
     if recipe.dataset == "sim2real":
         from ..data.sim2real import sim2real_faces
 
-        faces = sim2real_faces(cache_dir=cache_dir, workers=2, progress=progress)
+        faces = sim2real_faces(recipe.sim2real_spec(), cache_dir=cache_dir, workers=2, progress=progress)
         real = None if path is None else load_hpid(path, cache_dir=cache_dir, progress=progress)
         return faces, real
     from ..data.synthetic.dataset import load_synthetic

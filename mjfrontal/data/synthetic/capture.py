@@ -21,6 +21,8 @@ import numpy as np
 
 from .head import HeadParams
 
+PITCH_FRAMES = ("world", "head")
+
 
 @dataclass(frozen=True)
 class Capture:
@@ -35,6 +37,7 @@ class Capture:
     texture: float = 0.0     # strength of the skin and hair textures; 0 is flat colours
     tilt_curve: tuple = ()   # head tilt at labels 15, 30, 60 (degrees; mirrored below 0), in place of tilt_gain
     head_pitch: float = 0.0  # degrees the head at rest is seen from below: label tilt 0 is shot at this tilt
+    pitch_frame: str = "world"  # the pitch lowers the camera ("world") or turns the head chin up ("head")
 
     def __post_init__(self):
         for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
@@ -60,17 +63,33 @@ class Capture:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not -30.0 <= value <= 30.0:
             raise ValueError(f"Capture.head_pitch must be a number of degrees in [-30, 30], got {value!r}")
         object.__setattr__(self, "head_pitch", float(value))
+        if self.pitch_frame not in PITCH_FRAMES:
+            raise ValueError(f"Capture.pitch_frame must be one of {PITCH_FRAMES}, got {self.pitch_frame!r}")
+        if not self.head_pitch:
+            object.__setattr__(self, "pitch_frame", "world")  # no pitch turns nothing: one capture, one key
 
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
-        """The geometric (elevation-free) pose at which the head is seen for label (tilt, pan)."""
+        """The geometric pose (camera elevation -tilt, azimuth pan) at which the head is seen for label
+        (tilt, pan); a pitch in the head's frame is not in it (:meth:`head_rotation`)."""
+        pitch = self.head_pitch if self.pitch_frame == "world" else 0.0
         if not self.tilt_curve:
-            return self.tilt_gain * tilt + self.head_pitch, self.pan_gain * pan
+            return self.tilt_gain * tilt + pitch, self.pan_gain * pan
         knots = np.array([0.0, 15.0, 30.0, 60.0])
         head = np.array((0.0,) + self.tilt_curve)
         a = abs(tilt)
         # beyond 60 (the tilts of +-90 that no HPID pose series holds) the last segment goes on
         t = np.interp(a, knots, head) if a <= 60 else head[3] + (a - 60) * (head[3] - head[2]) / 30
-        return float(np.copysign(t, tilt)) + self.head_pitch, self.pan_gain * pan
+        return float(np.copysign(t, tilt)) + pitch, self.pan_gain * pan
+
+    def head_rotation(self) -> np.ndarray:
+        """The rotation taking a camera placed at :meth:`angles` into the frame of a head pitched chin up by
+        ``head_pitch`` about its ear-to-ear axis (the identity unless ``pitch_frame`` is "head"). Facing the
+        camera (pan 0) this is the world-frame pitch; at profile it rolls the face in the image instead of
+        showing it from below."""
+        if self.pitch_frame == "world" or not self.head_pitch:
+            return np.eye(3)
+        c, s = np.cos(np.radians(self.head_pitch)), np.sin(np.radians(self.head_pitch))
+        return np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
 
     def head(self, params: HeadParams) -> HeadParams:
         """The head as this capture shows it (the default: unchanged)."""
@@ -95,6 +114,8 @@ class Capture:
             del fields["tilt_curve"]  # and before the tilt curve
         if not self.head_pitch:
             del fields["head_pitch"]  # and before the head's pitch at rest
+        if self.pitch_frame == "world":
+            del fields["pitch_frame"]  # and before the pitch could turn the head
         return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
 
 

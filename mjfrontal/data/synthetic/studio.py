@@ -133,7 +133,9 @@ class Studio:
                                "mjfrontal.data.synthetic) before mujoco is first imported.") from err
 
     def _camera(self, tilt: float, pan: float) -> tuple[np.ndarray, np.ndarray]:
-        return camera_pose(*self.capture.angles(tilt, pan), self.distance)
+        pos, rot = camera_pose(*self.capture.angles(tilt, pan), self.distance)
+        turn = self.capture.head_rotation()
+        return turn @ pos, turn @ rot
 
     def render(self, tilt: float, pan: float) -> tuple[np.ndarray, tuple[int, int, int, int]]:
         pos, rot = self._camera(tilt, pan)
