@@ -105,3 +105,20 @@ def test_cli_evaluate_crop_detector_reports_the_fallback(two_persons, small_cach
     assert protocol["frames"]["train"] == det.summary([0, 1], "blank")
     assert protocol["frames"]["test"] == det.summary([2, 3], "blank")
     assert "dlib HOG" in protocol["detector"]
+
+
+def test_procedural_frames_cropped_by_the_detector(small_cache):
+    """The sim-to-real set's detector crops: the detector on the studio's rendered frames, as on the HPID's."""
+    from mjfrontal.data.synthetic.capture import Capture
+    from mjfrontal.data.synthetic.dataset import load_synthetic
+
+    capture = Capture(tilt_gain=0.6)  # calibrated: no live heads, as the sim-to-real set's exports
+    boxed = load_synthetic(persons=2, seed=5, cache_dir=small_cache, progress=False, capture=capture)
+    detected = load_synthetic(persons=2, seed=5, cache_dir=small_cache, progress=False, capture=capture,
+                              crop="detector")
+    folder = next(small_cache.glob("synthetic-v*-p2-s5-c*"))
+    assert np.array_equal(detected.crops, load_hpid(folder, small_cache, progress=False, crop="detector").crops)
+    assert detected.crops.shape == boxed.crops.shape and not np.array_equal(detected.crops, boxed.crops)
+    assert detected.heads is None and "detector crops" in detected.source
+    frontal = POSE_INDEX[(0, 0)]
+    assert detected.crops[:, frontal].std() > 20  # a face found and cropped at the frontal pose of each series

@@ -44,6 +44,21 @@ def test_bad_recipes_are_refused_by_name():
         Recipe("x", "", dataset="faces")
     with pytest.raises(ValueError, match="crop='detector' with dataset='synthetic'"):
         Recipe("x", "", dataset="synthetic", crop="detector")
+    with pytest.raises(ValueError, match="capture with dataset='hpid'"):
+        Recipe("x", "", dataset="hpid", capture={"head_pitch": 14})
+    with pytest.raises(ValueError, match=r"invalid recipe 'x': capture \['pitch'\]"):
+        Recipe("x", "", capture={"pitch": 14})
+    with pytest.raises(ValueError, match="Capture.pitch_frame must be one of"):
+        Recipe("x", "", capture={"head_pitch": 14, "pitch_frame": "neck"})
+
+
+def test_a_recipe_names_how_its_sim_to_real_set_is_photographed_and_cropped():
+    from mjfrontal.data.sim2real import SIM2REAL_CAPTURE
+
+    assert get_recipe("sim2real").sim2real_spec().capture == SIM2REAL_CAPTURE
+    turned = get_recipe("sim2real-24-2").sim2real_spec()
+    assert (turned.capture.head_pitch, turned.capture.pitch_frame, turned.capture.texture) == (14.0, "head", 1.0)
+    assert get_recipe("sim2real-detector").sim2real_spec().crop == "detector"
     with pytest.raises(ValueError, match="--n-envs: not a setting of recipe 'smoke'"):
         overrides_of(build_parser().parse_args(["--recipe", "smoke", "--n-envs", "2"]))
 

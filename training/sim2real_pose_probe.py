@@ -50,6 +50,8 @@ def main(argv=None) -> int:
     parser.add_argument("--box-raise", type=float, default=0.0, help="box centre raised by this many box heights")
     parser.add_argument("--head-pitch", type=float, default=0.0,
                         help="degrees the head at rest is seen from below (Capture.head_pitch)")
+    parser.add_argument("--pitch-frame", choices=("world", "head"), default="world",
+                        help="the pitch lowers the camera (world) or turns the head chin up (head)")
     parser.add_argument("--texture", type=float, nargs="?", const=1.0, default=0.0,
                         help="procedural skin and hair textures of this strength in [0, 1] (bare flag: 1)")
     parser.add_argument("--sessions", type=int, default=0, help="kornia-randomised copies of each train series")
@@ -68,7 +70,8 @@ def main(argv=None) -> int:
     capture = Capture(tilt_gain=args.tilt_gain, pan_gain=args.pan_gain, box_scale=args.box_scale,
                       random_studio=args.studio_randomize, brow_gain=args.brow_gain, nose_gain=args.nose_gain,
                       box_shift=args.box_shift, box_raise=args.box_raise, texture=args.texture,
-                      tilt_curve=tuple(args.tilt_curve), head_pitch=args.head_pitch)
+                      tilt_curve=tuple(args.tilt_curve), head_pitch=args.head_pitch,
+                      pitch_frame=args.pitch_frame)
     started = time.perf_counter()
     sets = [load_synthetic(seed=s, capture=capture, workers=args.workers) for s in args.seeds]
     crops = np.concatenate([np.asarray(s.crops) for s in sets])

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .crops import check_crop
 from .faceset import FaceSet
 from .grid import SERIES_PER_PERSON
 from .kornia_sessions import kornia_sessions
@@ -41,11 +42,13 @@ class Sim2RealSpec:
     # randomised copies of each held-out series in the test split: the unrandomised held-out persons saturate
     # (a DQN reaches their full reward) and stop telling checkpoints apart
     held_out_sessions: int = 2
+    crop: str = "annotated"  # the studio's face boxes, or "detector": the face detector's box on each frame
 
     def __post_init__(self):
         object.__setattr__(self, "seeds", tuple(self.seeds))
         if not self.seeds or any(isinstance(s, bool) or not isinstance(s, int) or s < 0 for s in self.seeds):
             raise ValueError(f"Sim2RealSpec.seeds must be ints >= 0, got {self.seeds!r}")
+        check_crop(self.crop)
         if isinstance(self.held_out, bool) or not isinstance(self.held_out, int) \
                 or not 1 <= self.held_out < PERSONS:
             raise ValueError(f"Sim2RealSpec.held_out must be an int in [1, {PERSONS - 1}], got {self.held_out!r}")
@@ -59,7 +62,7 @@ def sim2real_faces(spec: Sim2RealSpec = Sim2RealSpec(), cache_dir=None, workers:
                    progress: bool = True) -> FaceSet:
     """The training persons (originals, then the randomised copies), then the held-out persons."""
     exports = [load_synthetic(seed=s, capture=spec.capture, cache_dir=cache_dir, workers=workers,
-                              progress=progress) for s in spec.seeds]
+                              progress=progress, crop=spec.crop) for s in spec.seeds]
     cut = SERIES_PER_PERSON * (PERSONS - spec.held_out)
     train = np.concatenate([np.asarray(e.crops[:cut]) for e in exports])
     held_out = np.concatenate([np.asarray(e.crops[cut:]) for e in exports])

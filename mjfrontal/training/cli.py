@@ -23,8 +23,8 @@ DESCRIPTION = ("Train a recipe (mjfrontal.training.recipes): its data set, its c
                "alone, its held-out procedural persons picking the checkpoint. Each config field's flag sets it "
                "over the recipe's value.")
 ALIASES = {"torch_threads": ["--threads"], "target": ["--shot"], "look_strength": ["--randomize"]}
-CHOICES = {"backend": BACKENDS, "reward": VARIANTS, "freeze": FREEZE, "select_on": ("train", "test"),
-           "head_motion": ("turn", "random_walk")}
+CHOICES = {"backend": BACKENDS, "eval_backend": BACKENDS, "reward": VARIANTS, "freeze": FREEZE,
+           "select_on": ("train", "test"), "head_motion": ("turn", "random_walk")}
 HELP = {
     "preset": "the preset the recipe's config starts from (paper, default, smoke)",
     "total_steps": "env steps to train for", "eval_every": "steps between checkpoints + evaluations",
@@ -36,6 +36,8 @@ HELP = {
     "augment_shift": "DrQ's random shift of the online Q estimate's observations by up to this many pixels",
     "init_from": "start from a Table I network we trained (PATH.safetensors), or none: from scratch; given, it "
                  "replaces the recipe's trunk stage",
+    "backend": "the training env's: the drone flown in MuJoCo (mujoco) or the paper's image replay (lookup)",
+    "eval_backend": "the evaluations' backend (none: --backend's); the flown billboard's frames are the replay's",
     "freeze": "keep part of the init_from network fixed: its convolutions or its whole trunk",
     "average": "at the end, score the checkpoints' average and keep it when it does at least as well",
     "look_strength": "the live heads' per-episode look randomisation strength in [0, 1] (0: the plain render)",

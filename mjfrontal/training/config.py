@@ -107,6 +107,9 @@ class DQNConfig:
     keep_checkpoints: int = 2  # full checkpoints (with the replay buffer) kept; weights files are all kept
     # Environment
     backend: str = "lookup"
+    # the protocol's evaluations' backend; None: backend's. The flown billboard's frames are the replay's, to
+    # the bit (tests/test_training_flown.py), so a run that flies may score on the replay at a fraction of the cost
+    eval_backend: str | None = None
     reward: str = "reference"
     target: tuple[float, float] = (0.0, 0.0)  # the shot's (tilt, pan), as the env's target: (0, 0) is frontal
     seed: int = 1
@@ -140,6 +143,8 @@ class DQNConfig:
         bad += number_faults(self, NUMBER_RULES)
         if self.backend not in BACKENDS:
             bad.append(f"backend={self.backend!r} (expected one of {BACKENDS})")
+        if self.eval_backend is not None and self.eval_backend not in BACKENDS:
+            bad.append(f"eval_backend={self.eval_backend!r} (expected one of {BACKENDS}, or None: backend's)")
         if self.reward not in VARIANTS:
             bad.append(f"reward={self.reward!r} (expected one of {VARIANTS})")
         if isinstance(self.augment_shift, int) and not 0 <= self.augment_shift <= 16:

@@ -154,7 +154,7 @@ class Run:
         tables = [self.log, self.table3]
         protocol: dict[str, Any] = dict(
             splits=("train", "test"), episodes=config.eval_episodes, seed=config.eval_seed, steps=config.eval_steps,
-            backend=config.backend, reward=config.reward, target=config.target)
+            backend=config.eval_backend or config.backend, reward=config.reward, target=config.target)
         self.scalars = Scalars(out_dir / "tb", purge_step=None if resume_step is None else resume_step + 1)
         self.evals = Evaluations(out_dir, self.table3, self._line, progress, self.scalars, select=config.select_on,
                                  faces=faces, **protocol)

@@ -41,7 +41,8 @@ class Recipe:
     :param config: config fields set over the preset
     :param trunk: the first stage's :class:`~mjfrontal.agents.pose.PoseConfig` fields: a pose regressor fit on
         the same set (seeded by the run's seed), whose weights start the DQN (``init_from``); None: no such stage
-    :param crop: the HPID's crops: at the annotated boxes (the paper's) or at the face detector's
+    :param crop: the crops: at the annotated (or, for the sim-to-real set, the studio's) boxes, or at the face
+        detector's boxes on each frame
     :param capture: :class:`~mjfrontal.data.synthetic.capture.Capture` fields set over the sim-to-real set's
         (``SIM2REAL_CAPTURE``): how its procedural heads are photographed (a ``sim2real`` data set only)
     :param threads: torch threads of a pose recipe (a DQN or PPO config carries its own)
@@ -67,8 +68,9 @@ class Recipe:
                if getattr(self, name) not in choices]
         if self.trunk is not None and self.algorithm != "dqn":
             bad.append(f"trunk with algorithm={self.algorithm!r} (a pose trunk starts a DQN)")
-        if self.crop == "detector" and self.dataset != "hpid":
-            bad.append(f"crop='detector' with dataset={self.dataset!r} (the detector crops the HPID's frames)")
+        if self.crop == "detector" and self.dataset == "synthetic":
+            bad.append("crop='detector' with dataset='synthetic' (the detector crops the HPID's frames or the "
+                       "sim-to-real set's)")
         if self.capture and self.dataset != "sim2real":
             bad.append(f"capture with dataset={self.dataset!r} (the capture photographs the sim-to-real set)")
         if bad:
@@ -81,7 +83,7 @@ class Recipe:
         from ..data.sim2real import SIM2REAL_CAPTURE, Sim2RealSpec
 
         try:
-            return Sim2RealSpec(capture=dataclasses.replace(SIM2REAL_CAPTURE, **self.capture))
+            return Sim2RealSpec(capture=dataclasses.replace(SIM2REAL_CAPTURE, **self.capture), crop=self.crop)
         except TypeError as exc:
             raise ValueError(f"invalid recipe {self.name!r}: capture {sorted(self.capture)}: {exc}") from None
 
@@ -118,8 +120,9 @@ class Recipe:
         return {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
 
 
+# the main job flies the quadrotor; its evaluations replay the same frames (the flown billboard's, to the bit)
 _SIM2REAL = {"config": {"select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500,
-                        "eval_every": 12_500, "average": True},
+                        "eval_every": 12_500, "average": True, "backend": "mujoco", "eval_backend": "lookup"},
              "trunk": {"epochs": 12}}
 # rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md)
 _LANDMARK_GEOMETRY = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
@@ -133,6 +136,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("sim2real-24-2", "the main job on rule 24-2's geometry: rule 24-1's with the head pitched 14 deg chin "
            "up in its own frame, so that profiles roll instead of being seen from below",
            capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}, **_SIM2REAL),
+    Recipe("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, to "
+           "fly on the detector's crops of real frames (no real pixel)", crop="detector", **_SIM2REAL),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
            dataset="hpid"),
     Recipe("paper", "the authors' DQN setting (800k steps) on the real HPID, best on train", dataset="hpid",
@@ -203,7 +208,7 @@ def load_data(recipe: Recipe, hpid: str | os.PathLike | None = None, cache_dir=N
         from ..data.sim2real import sim2real_faces
 
         faces = sim2real_faces(recipe.sim2real_spec(), cache_dir=cache_dir, workers=2, progress=progress)
-        real = None if path is None else load_hpid(path, cache_dir=cache_dir, progress=progress)
+        real = None if path is None else load_hpid(path, cache_dir=cache_dir, progress=progress, crop=recipe.crop)
         return faces, real
     from ..data.synthetic.dataset import load_synthetic
 

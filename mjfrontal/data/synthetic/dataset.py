@@ -25,8 +25,11 @@ def series_heads(persons: int = PERSONS, seed: int = SEED) -> tuple:
 
 
 def load_synthetic(persons: int = PERSONS, seed: int = SEED, cache_dir: str | os.PathLike | None = None,
-                   progress: bool = True, capture: Capture = DEFAULT_CAPTURE, workers: int = 1) -> FaceSet:
+                   progress: bool = True, capture: Capture = DEFAULT_CAPTURE, workers: int = 1,
+                   crop: str = "annotated") -> FaceSet:
     """The procedural heads as a FaceSet; the first call renders them into the cache (a progress bar shows).
+    ``crop``: the crops of the studio's face boxes, or ``"detector"``: of the face detector's box on each
+    rendered frame (as :func:`~mjfrontal.data.hpid.load_hpid` crops the real HPID).
 
     ``workers`` > 1 renders in spawned processes (the caller then needs a ``__main__`` guard); the default
     renders in this process, which is safe inside any user script or vector-env worker."""
@@ -44,10 +47,11 @@ def load_synthetic(persons: int = PERSONS, seed: int = SEED, cache_dir: str | os
     # the export is a cache folder like the decoded arrays: every file's checksum recorded, checked on each
     # load, rendered again when damaged (concurrent renderers of one folder are safe)
     ensure(folder, render)
-    faces = load_hpid(folder, cache_dir=cache_dir, progress=progress)
+    faces = load_hpid(folder, cache_dir=cache_dir, progress=progress, crop=crop)
     # a calibrated capture maps labels to other head rotations: only the billboard of its crops is that
     # capture, so no live heads for it
-    heads = series_heads(persons, seed) if capture.is_default else None
-    described = "" if capture.is_default else f", capture {capture.key()}"
+    heads = series_heads(persons, seed) if capture.is_default and crop == "annotated" else None
+    described = ("" if capture.is_default else f", capture {capture.key()}") + \
+        ("" if crop == "annotated" else ", detector crops")
     return FaceSet(crops=faces.crops, views=faces.views,
                    source=f"synthetic heads ({persons} persons, seed {seed}{described})", heads=heads)
