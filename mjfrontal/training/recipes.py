@@ -136,6 +136,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     Recipe("sim2real-24-2", "the main job on rule 24-2's geometry: rule 24-1's with the head pitched 14 deg chin "
            "up in its own frame, so that profiles roll instead of being seen from below",
            capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}, **_SIM2REAL),
+    Recipe("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
+           "for, 28 deg (the camera lowered)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}, **_SIM2REAL),
     Recipe("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, to "
            "fly on the detector's crops of real frames (no real pixel)", crop="detector", **_SIM2REAL),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
