@@ -13,6 +13,7 @@ import torch
 
 from mjfrontal.agents.pose import load_pose_net, pose_errors, predict
 from mjfrontal.data import PANS, TILTS, load_hpid
+from mjfrontal.data.crops import CROPS
 from mjfrontal.data.grid import SERIES_PER_PERSON
 
 DEVELOPMENT = tuple(range(10 * SERIES_PER_PERSON))  # persons 1-10
@@ -31,9 +32,11 @@ def main(argv=None) -> int:
     parser.add_argument("--hpid", required=True, help="the real HPID (persons 1-10 are read)")
     parser.add_argument("--tilt", type=int, default=0, choices=[t for t in TILTS if abs(t) < 90],
                         help="the tilt label whose readings are printed per pan (default 0)")
+    parser.add_argument("--crop", choices=CROPS, default="annotated",
+                        help="the real crops: at the annotated boxes, or at the face detector's")
     args = parser.parse_args(argv)
     torch.set_num_threads(1)
-    faces = load_hpid(args.hpid)
+    faces = load_hpid(args.hpid, crop=args.crop)
     print("| trunk (persons 1-10) | MAE tilt / pan | " + " | ".join(f"{p:+d}" for p in PANS) + " |")
     print("|---|---|" + "---:|" * len(PANS))
     for path in args.trunks:

@@ -138,6 +138,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
            capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}, **_SIM2REAL),
     Recipe("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
            "for, 28 deg (the camera lowered)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}, **_SIM2REAL),
+    Recipe("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the final "
+           "tilt's bias crosses zero on persons 1-10, 20 deg", capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0},
+           **_SIM2REAL),
     Recipe("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, to "
            "fly on the detector's crops of real frames (no real pixel)", crop="detector", **_SIM2REAL),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
