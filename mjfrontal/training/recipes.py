@@ -19,6 +19,7 @@ import os
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from ..data.crops import CROPS
 from ..data.sources import DATASETS
@@ -121,28 +122,35 @@ class Recipe:
 
 
 # the main job flies the quadrotor; its evaluations replay the same frames (the flown billboard's, to the bit)
-_SIM2REAL = {"config": {"select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500,
-                        "eval_every": 12_500, "average": True, "backend": "mujoco", "eval_backend": "lookup"},
-             "trunk": {"epochs": 12}}
+_MAIN_JOB_CONFIG: dict[str, object] = {
+    "select_on": "test", "augment_shift": 4, "freeze": "convolutions", "total_steps": 37_500, "eval_every": 12_500,
+    "average": True, "backend": "mujoco", "eval_backend": "lookup"}
+
+
+def _main_job(name: str, summary: str, **changes: Any) -> Recipe:
+    """The main job's recipe (a pose trunk of 12 epochs, then the DQN) with ``changes``."""
+    return Recipe(name, summary, config=_MAIN_JOB_CONFIG, trunk={"epochs": 12}, **changes)
+
+
 # rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md)
-_LANDMARK_GEOMETRY = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
+_LANDMARK_GEOMETRY: dict[str, object] = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
-    Recipe("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real pixel); "
-           "its held-out procedural persons pick the checkpoint", **_SIM2REAL),
-    Recipe("sim2real-24-1", "the main job on rule 24-1's landmark geometry: label 0 seen from 14 deg below "
-           "(the camera lowered), the box re-placed (not adopted; docs/sim2real-recipe.md)",
-           capture=_LANDMARK_GEOMETRY, **_SIM2REAL),
-    Recipe("sim2real-24-2", "the main job on rule 24-2's geometry: rule 24-1's with the head pitched 14 deg chin "
-           "up in its own frame, so that profiles roll instead of being seen from below",
-           capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}, **_SIM2REAL),
-    Recipe("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
-           "for, 28 deg (the camera lowered)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}, **_SIM2REAL),
-    Recipe("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the final "
-           "tilt's bias crosses zero on persons 1-10, 20 deg", capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0},
-           **_SIM2REAL),
-    Recipe("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, to "
-           "fly on the detector's crops of real frames (no real pixel)", crop="detector", **_SIM2REAL),
+    _main_job("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real "
+              "pixel); its held-out procedural persons pick the checkpoint"),
+    _main_job("sim2real-24-1", "the main job on rule 24-1's landmark geometry: label 0 seen from 14 deg below "
+              "(the camera lowered), the box re-placed (not adopted; docs/sim2real-recipe.md)",
+              capture=_LANDMARK_GEOMETRY),
+    _main_job("sim2real-24-2", "the main job on rule 24-2's geometry: rule 24-1's with the head pitched 14 deg "
+              "chin up in its own frame, so that profiles roll instead of being seen from below (not adopted)",
+              capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}),
+    _main_job("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
+              "for, 28 deg (the camera lowered; not adopted)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}),
+    _main_job("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the "
+              "final tilt's bias crosses zero on persons 1-10, 20 deg",
+              capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
+    _main_job("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, "
+              "to fly on the detector's crops of real frames (no real pixel)", crop="detector"),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
            dataset="hpid"),
     Recipe("paper", "the authors' DQN setting (800k steps) on the real HPID, best on train", dataset="hpid",
