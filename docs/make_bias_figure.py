@@ -1,8 +1,8 @@
 """The final tilt and pan of every episode from every start on the real persons 1-10, before and after the
-tilt-bias fix of rule 24-1 (docs/sim2real-recipe.md): ``docs/sim2real_bias.png``.
+tilt-bias fix of rule 24-4 (docs/sim2real-recipe.md): ``docs/sim2real_bias.png``.
 
-    python docs/make_bias_figure.py --hpid ../shared/hpid --before models/sim2real-dqn-v1.safetensors \\
-        --after runs/s2r-seed1/best.safetensors
+    python docs/make_bias_figure.py --hpid ../shared/hpid --before models/sim2real-dqn-v2.safetensors \\
+        --after models/sim2real-dqn.safetensors
 """
 import argparse
 from itertools import pairwise
@@ -37,11 +37,13 @@ def main() -> None:
     parser.add_argument("--hpid", required=True)
     parser.add_argument("--before", required=True, help="the agent before the fix")
     parser.add_argument("--after", required=True, help="the agent after it")
+    parser.add_argument("--before-label", default="before (sim2real-dqn-v2, no pitch)")
+    parser.add_argument("--after-label", default="after (sim2real-dqn, rule 24-4)")
     parser.add_argument("--out", default=str(HERE / "sim2real_bias.png"))
     args = parser.parse_args()
     faces = load_hpid(args.hpid)
-    runs = [("before (shipped sim2real-dqn)", finals(args.before, faces), "tab:red"),
-            ("after (rule 24-1, seed 1)", finals(args.after, faces), "tab:blue")]
+    runs = [(args.before_label, finals(args.before, faces), "tab:red"),
+            (args.after_label, finals(args.after, faces), "tab:blue")]
     fig, axes = plt.subplots(1, 2, figsize=(9, 3.8))
     for k, (ax, grid, name) in enumerate(zip(axes, (TILTS, PANS), ("tilt", "pan"), strict=True)):
         edges = np.array([grid[0] - 7.5] + [(a + b) / 2 for a, b in pairwise(grid)] + [grid[-1] + 7.5])

@@ -18,8 +18,11 @@ SHIPPED = [
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (3.27, 23.10, 7.65), (3.80, 20.97, 6.03)),
-    ("sim2real-pose.safetensors", "hpid", "lookup", (3.57, 19.71, 9.18), (4.87, 16.98, 7.89)),
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (7.79, 11.64, 9.90), (9.12, 10.71, 6.84)),
+    ("sim2real-pose.safetensors", "hpid", "lookup", (6.68, 12.75, 8.43), (8.58, 9.99, 5.61)),
+    # the main job's model and trunk before rule 24-4 calibrated the sim's frontal (no pitch)
+    ("sim2real-dqn-v2.safetensors", "hpid", "lookup", (3.27, 23.10, 7.65), (3.80, 20.97, 6.03)),
+    ("sim2real-pose-v3.safetensors", "hpid", "lookup", (3.57, 19.71, 9.18), (4.87, 16.98, 7.89)),
     # the main job's model and trunk before issue 27 pinned the versions and seeded the trunk by the run's seed
     ("sim2real-dqn-v1.safetensors", "hpid", "lookup", (4.33, 20.46, 6.27), (7.21, 12.36, 5.58)),
     ("sim2real-pose-v2.safetensors", "hpid", "lookup", (3.68, 20.46, 7.59), (5.67, 15.84, 4.68)),

@@ -38,7 +38,7 @@ def test_a_tilt_curve_photographs_each_label_at_its_own_tilt():
         a, box_a = curved.render(30, -45)
         b, box_b = geometric.render(11.6, -45)
         assert np.array_equal(a, b) and box_a == box_b
-    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09).key() == "42268dcb07"  # the sim-to-real set's
+    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09).key() == "42268dcb07"  # the former main job's
     assert cap.key() != Capture(box_shift=0.15).key()
     for bad in [(7, 11.6), (11.6, 7, 16), (7, 11.6, 100), ("7", 11.6, 16)]:
         with pytest.raises(ValueError, match=r"Capture\.tilt_curve must be"):
@@ -148,6 +148,6 @@ def test_the_main_jobs_set_is_the_documented_recipe():
 
     recipe = Sim2RealSpec()
     assert (recipe.seeds, recipe.sessions, recipe.held_out, recipe.held_out_sessions) == ((0, 1, 2), 8, 2, 2)
-    assert SIM2REAL_GEOMETRY == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
-    assert recipe.capture == SIM2REAL_CAPTURE == Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09,
-                                                         random_studio=True, texture=1.0)
+    geometry = {"tilt_gain": 0.6, "head_pitch": 20.0, "box_shift": 0.15, "box_raise": 0.06, "box_scale": 0.95}
+    assert SIM2REAL_GEOMETRY == Capture(**geometry)  # rule 24-4's (docs/sim2real-recipe.md)
+    assert recipe.capture == SIM2REAL_CAPTURE == Capture(**geometry, random_studio=True, texture=1.0)

@@ -21,12 +21,13 @@ from .kornia_sessions import kornia_sessions
 from .synthetic.capture import Capture
 from .synthetic.dataset import PERSONS, load_synthetic
 
-# Calibrated on the real persons 1-10 only (docs/sim2real.md says how): heads turn less in tilt than the
-# marker they look at, and the HPID's face box sits further towards the back of the head at profile, and
-# higher on the head, than the box round our face points. Each series is shot in its own randomised studio
-# (lamps, wall) on procedural skin and hair textures. The geometries that rules 24-1 and 24-2 tried are the
-# captures of the recipes sim2real-24-1 and sim2real-24-2 (docs/sim2real-recipe.md).
-SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
+# Calibrated on the real persons 1-10 only (docs/sim2real-recipe.md says how): heads turn less in tilt than the
+# marker they look at; the real frontal is seen as our head is from below (rule 24-4: the pitch at which the
+# final tilt's bias crosses zero); the HPID's face box sits further towards the back of the head at profile, and
+# where dlib's landmarks place it on the face. Each series is shot in its own randomised studio (lamps, wall) on
+# procedural skin and hair textures. FORMER_GEOMETRY is the main job's before rule 24-4 (sim2real-dqn-v2).
+SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=20.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
+FORMER_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
 SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, random_studio=True, texture=1.0)
 
 

@@ -132,8 +132,10 @@ def _main_job(name: str, summary: str, **changes: Any) -> Recipe:
     return Recipe(name, summary, config=_MAIN_JOB_CONFIG, trunk={"epochs": 12}, **changes)
 
 
-# rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md)
+# rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md), and the main job's
+# geometry before rule 24-4, as fields over the main job's capture
 _LANDMARK_GEOMETRY: dict[str, object] = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
+_FORMER_GEOMETRY: dict[str, object] = {"head_pitch": 0.0, "box_raise": 0.09, "box_scale": 1.0}
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real "
@@ -147,10 +149,11 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
               "for, 28 deg (the camera lowered; not adopted)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}),
     _main_job("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the "
-              "final tilt's bias crosses zero on persons 1-10, 20 deg",
+              "final tilt's bias crosses zero on persons 1-10, 20 deg (adopted: the main job's since)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
-    _main_job("sim2real-detector", "the main job on the face detector's crops of the sim-to-real set's frames, "
-              "to fly on the detector's crops of real frames (no real pixel)", crop="detector"),
+    _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
+              "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
+              capture=_FORMER_GEOMETRY),
     Recipe("default", "the DQN's first run on a CPU (75k steps) on the real HPID persons 1-10, best on train",
            dataset="hpid"),
     Recipe("paper", "the authors' DQN setting (800k steps) on the real HPID, best on train", dataset="hpid",
