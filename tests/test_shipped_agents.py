@@ -59,7 +59,8 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
 
 
 @pytest.mark.parametrize("name, train_mae, test_mae", [
-    ("sim2real-pose.safetensors", (18.03, 14.85), (15.84, 13.92)),
+    ("sim2real-pose.safetensors", (26.34, 14.53), (27.63, 13.34)),
+    ("sim2real-pose-v3.safetensors", (18.03, 14.85), (15.84, 13.92)),
     ("sim2real-pose-v2.safetensors", (16.90, 13.29), (14.61, 12.68)),
     ("sim2real-pose-v1.safetensors", (19.45, 16.02), (18.85, 15.11)),
 ])
