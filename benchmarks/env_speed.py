@@ -251,6 +251,7 @@ def main():
     parser.add_argument("--repeats", type=int, default=3, help="runs per row; the best is printed")
     parser.add_argument("--moves", type=int, default=300, help="grid moves of the flight rows")
     parser.add_argument("--python-flight", action="store_true", help="also the flown envs with the Python flight")
+    parser.add_argument("--vector-only", action="store_true", help="only the vector env rows (on idle cores)")
     parser.add_argument("--vector-steps", type=int, default=1000, help="steps per env of the vector env rows "
                                                                        "(1 env against 2 async envs); 0: none")
     args = parser.parse_args()
@@ -268,9 +269,12 @@ def main():
     with MujocoBackend(billboard.grid) as backend:
         print(f"rendered with {gl_device(backend)}")
     print(f"billboard: {billboard.source}; live heads: {live.source}")
+    envs = {"discrete": (FrontalShotEnv, discrete[:n]), "continuous": (FrontalShotContinuousEnv, continuous)}
+    if args.vector_only:
+        vector_rows(envs, billboard, live, args.vector_steps, cores, k)
+        return
     replay = ReplayEnv(billboard, 0, 20, seed=0)
     replay.reset()
-    envs = {"discrete": (FrontalShotEnv, discrete[:n]), "continuous": (FrontalShotContinuousEnv, continuous)}
     rows = {"minimal replay (authors' simulator)": max(rate(replay.step, discrete) for _ in range(k)),
             "discrete, lookup backend": env_rate(lambda: FrontalShotEnv(faces=billboard, backend="lookup"),
                                                  discrete, k)}
