@@ -4,7 +4,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from mjfrontal.data.sim2real import FORMER_GEOMETRY, SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY
+from mjfrontal.data.sim2real import SIM2REAL_CAPTURE, SIM2REAL_GEOMETRY
 from mjfrontal.data.synthetic import Studio, subject
 from mjfrontal.data.synthetic.capture import Capture
 from mjfrontal.data.synthetic.parts import build
@@ -69,9 +69,13 @@ def test_the_default_capture_is_untextured_and_keeps_its_cache_keys():
     assert Capture().texture == 0.0 and Capture().is_default
     # the keys every capture had before textures existed (existing cache folders stay valid)
     assert Capture().key() == "a88b798a5a"
-    assert FORMER_GEOMETRY.key() == "42268dcb07"
-    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, texture=1.0).key() != FORMER_GEOMETRY.key()
-    assert replace(FORMER_GEOMETRY, random_studio=True, texture=1.0).key() == "2edf0c0085"  # sim2real-dqn-v2's
+    former = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)  # the main job's before rule 24-4
+    assert former.key() == "42268dcb07"
+    assert Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09, texture=1.0).key() != former.key()
+    assert replace(former, random_studio=True, texture=1.0).key() == "2edf0c0085"  # sim2real-dqn-v2's
+    from mjfrontal.training.recipes import RECIPES
+
+    assert RECIPES["sim2real-detector"].sim2real_spec().capture.key() == "2edf0c0085"  # its run's renders
     assert SIM2REAL_GEOMETRY.key() == "c9b7fba10f"  # rule 24-4's
     assert SIM2REAL_CAPTURE.key() == "c3e345079c"  # the geometry, randomised studios and textures
     assert Capture(texture=1).key() == TEXTURED.key() and not TEXTURED.is_default

@@ -25,9 +25,9 @@ from .synthetic.dataset import PERSONS, load_synthetic
 # marker they look at; the real frontal is seen as our head is from below (rule 24-4: the pitch at which the
 # final tilt's bias crosses zero); the HPID's face box sits further towards the back of the head at profile, and
 # where dlib's landmarks place it on the face. Each series is shot in its own randomised studio (lamps, wall) on
-# procedural skin and hair textures. FORMER_GEOMETRY is the main job's before rule 24-4 (sim2real-dqn-v2).
+# procedural skin and hair textures. The main job's geometry before rule 24-4 (sim2real-dqn-v2) is the recipe
+# sim2real-detector's capture.
 SIM2REAL_GEOMETRY = Capture(tilt_gain=0.6, head_pitch=20.0, box_shift=0.15, box_raise=0.06, box_scale=0.95)
-FORMER_GEOMETRY = Capture(tilt_gain=0.6, box_shift=0.15, box_raise=0.09)
 SIM2REAL_CAPTURE = replace(SIM2REAL_GEOMETRY, random_studio=True, texture=1.0)
 
 
