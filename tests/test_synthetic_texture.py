@@ -135,3 +135,25 @@ def test_pitch_in_the_head_frame_equals_the_camera_pitch_facing_it_and_rolls_the
         roll = np.degrees(np.arccos(np.clip(rot[:, 1] @ level_rot[:, 1], -1, 1)))
         assert abs(roll - 14) < 1e-9
         assert not np.array_equal(turned.render(0, 90)[0], lowered.render(0, 90)[0])
+
+
+def test_pitch_per_pan_adds_to_the_head_pitch_between_the_grid_pans():
+    from mjfrontal.data.grid import PANS
+    from mjfrontal.data.synthetic import subject
+    from mjfrontal.data.synthetic.studio import Studio
+    from mjfrontal.training.recipes import RECIPES
+
+    offsets = tuple(float(p) / 15 for p in PANS)  # -6 at pan -90 ... +6 at +90
+    per_pan = Capture(head_pitch=10, pan_pitch=offsets)
+    assert per_pan.angles(0, 30) == (12.0, 30.0) and per_pan.angles(0, -7.5) == (9.5, -7.5)
+    assert per_pan.angles(0, 120) == (16.0, 120.0)  # beyond the grid: the last pan's pitch
+    assert Capture(pan_pitch=()).key() == Capture().key() and per_pan.key() != Capture(head_pitch=10).key()
+    assert RECIPES["sim2real-24-5"].sim2real_spec().capture.key() == "0a72f58eb0"
+    for bad in ((1.0, 2.0), (50.0,) * len(PANS), (True,) * len(PANS), "flat"):
+        with pytest.raises(ValueError, match=r"Capture\.pan_pitch must be \(\) or 13 pitches"):
+            Capture(pan_pitch=bad)
+    head = subject(3)
+    with Studio(head, capture=per_pan) as pitched, Studio(head, capture=Capture(head_pitch=12)) as flat:
+        frame, box = pitched.render(0, 30)  # at pan 30 the pitch is 10 + 2
+        again, same_box = flat.render(0, 30)
+    assert box == same_box and np.array_equal(frame, again)

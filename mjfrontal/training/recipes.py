@@ -136,6 +136,8 @@ def _main_job(name: str, summary: str, **changes: Any) -> Recipe:
 # geometry before rule 24-4, as fields over the main job's capture
 _LANDMARK_GEOMETRY: dict[str, object] = {"head_pitch": 14.0, "box_raise": 0.06, "box_scale": 0.95}
 _FORMER_GEOMETRY: dict[str, object] = {"head_pitch": 0.0, "box_raise": 0.09, "box_scale": 1.0}
+# rule 24-5: tilt_gain x (reading at the pan - reading at pan 0) of rule 24-4's trunks on the real persons 1-10
+_PAN_PITCH_24_5 = [-23.5, -30.5, -28.0, -20.5, -8.0, 0.0, 0.0, -7.0, -13.0, -23.5, -23.5, -23.0, -19.0]
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real "
@@ -151,6 +153,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the "
               "final tilt's bias crosses zero on persons 1-10, 20 deg (adopted: the main job's since)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
+    _main_job("sim2real-24-5", "the main job on rule 24-5's geometry: rule 24-4's with a pitch per pan, where "
+              "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0",
+              capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0, "pan_pitch": _PAN_PITCH_24_5}),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),

@@ -19,6 +19,7 @@ from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 
+from ..grid import PANS
 from .head import HeadParams
 
 PITCH_FRAMES = ("world", "head")
@@ -38,6 +39,7 @@ class Capture:
     tilt_curve: tuple = ()   # head tilt at labels 15, 30, 60 (degrees; mirrored below 0), in place of tilt_gain
     head_pitch: float = 0.0  # degrees the head at rest is seen from below: label tilt 0 is shot at this tilt
     pitch_frame: str = "world"  # the pitch lowers the camera ("world") or turns the head chin up ("head")
+    pan_pitch: tuple = ()    # world-frame pitch added at each grid pan (PANS order; linear between them)
 
     def __post_init__(self):
         for name in ("tilt_gain", "pan_gain", "box_scale", "brow_gain", "nose_gain"):
@@ -63,6 +65,12 @@ class Capture:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not -30.0 <= value <= 30.0:
             raise ValueError(f"Capture.head_pitch must be a number of degrees in [-30, 30], got {value!r}")
         object.__setattr__(self, "head_pitch", float(value))
+        offsets = self.pan_pitch
+        if not isinstance(offsets, (tuple, list)) or len(offsets) not in (0, len(PANS)) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) and -45.0 <= v <= 45.0 for v in offsets):
+            raise ValueError(f"Capture.pan_pitch must be () or {len(PANS)} pitches in [-45, 45] degrees, one per "
+                             f"grid pan {PANS[0]}..{PANS[-1]}, got {offsets!r}")
+        object.__setattr__(self, "pan_pitch", tuple(float(v) for v in offsets))
         if self.pitch_frame not in PITCH_FRAMES:
             raise ValueError(f"Capture.pitch_frame must be one of {PITCH_FRAMES}, got {self.pitch_frame!r}")
         if not self.head_pitch:
@@ -70,8 +78,11 @@ class Capture:
 
     def angles(self, tilt: float, pan: float) -> tuple[float, float]:
         """The geometric pose (camera elevation -tilt, azimuth pan) at which the head is seen for label
-        (tilt, pan); a pitch in the head's frame is not in it (:meth:`head_rotation`)."""
+        (tilt, pan), the world-frame pitches (``head_pitch``, and ``pan_pitch`` at this pan) in it; a pitch in
+        the head's frame is not in it (:meth:`head_rotation`)."""
         pitch = self.head_pitch if self.pitch_frame == "world" else 0.0
+        if self.pan_pitch:
+            pitch += float(np.interp(pan, PANS, self.pan_pitch))
         if not self.tilt_curve:
             return self.tilt_gain * tilt + pitch, self.pan_gain * pan
         knots = np.array([0.0, 15.0, 30.0, 60.0])
@@ -116,6 +127,8 @@ class Capture:
             del fields["head_pitch"]  # and before the head's pitch at rest
         if self.pitch_frame == "world":
             del fields["pitch_frame"]  # and before the pitch could turn the head
+        if not self.pan_pitch:
+            del fields["pan_pitch"]  # and before a pitch per pan
         return hashlib.sha256(json.dumps(fields, sort_keys=True).encode()).hexdigest()[:10]
 
 
