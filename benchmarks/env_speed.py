@@ -14,8 +14,9 @@ head is compiled when first shown, which the "first frame of a new series" row t
 at the default level of detail (the v1 ids), and in full (``head_detail="full"``, the v0 ids) beside them.
 
 The vector rows run each env in Gymnasium's async vector env (``gym.make_vec(..., vectorization_mode="async")``,
-forked workers, each making its own GL contexts), one env per core of the process' affinity at start, against
-one env on one core, the two taking turns; the load average before them is printed (on a shared machine the
+forked workers, each making its own GL contexts), one env per core of the process' affinity at start, with
+Gymnasium's worker and with mjfrontal's polling worker (``mjfrontal.envs.vector.polling_worker``), against one
+env on one core, the three taking turns; the load average before them is printed (on a shared machine the
 ratio is what another job leaves of the second core).
 
 The physics-limit row of each action space is what MuJoCo itself allows: the physics steps that each of the
@@ -41,6 +42,7 @@ import torch
 from mjfrontal.data import load_faces
 from mjfrontal.data.synthetic.mjcf import _CENTRES
 from mjfrontal.envs import FrontalShotContinuousEnv, FrontalShotEnv
+from mjfrontal.envs.vector import polling_worker
 from mjfrontal.evaluation.reference_replay import ReplayEnv
 from mjfrontal.sim import MujocoBackend, SimParams
 from mjfrontal.sim.orbit import PANS, TILTS
@@ -81,11 +83,12 @@ class VectorRun:
     """``n`` envs of ``env_id`` in Gymnasium's async vector env (forked workers, each free to run on ``cores``);
     each call is one timed run of the actions from the same seeds (env steps/s, the ``n`` envs together)."""
 
-    def __init__(self, env_id: str, kwargs: dict, actions, n: int, cores: set):
+    def __init__(self, env_id: str, kwargs: dict, actions, n: int, cores: set, worker=None):
         parent = os.sched_getaffinity(0)
         os.sched_setaffinity(0, cores)  # the workers inherit it; the parent only waits on their pipes
         try:
-            self.env = gym.make_vec(env_id, num_envs=n, vectorization_mode="async", **kwargs)
+            self.env = gym.make_vec(env_id, num_envs=n, vectorization_mode="async",
+                                    vector_kwargs={"worker": worker} if worker else None, **kwargs)
         finally:
             os.sched_setaffinity(0, parent)
         self.n, self.actions = n, [np.stack([actions[t], actions[-1 - t]][:n]) for t in range(len(actions))]
@@ -225,7 +228,8 @@ def build_times(faces, repeats: int, series: int = 5) -> tuple[float, float]:
 
 
 def vector_rows(envs: dict, billboard, live, steps: int, cores: set, repeats: int) -> None:
-    """1 env on one core against ``len(cores)`` envs of Gymnasium's async vector env, taking turns."""
+    """1 env on one core against ``len(cores)`` envs of Gymnasium's async vector env, with Gymnasium's worker and
+    with mjfrontal's polling worker (``mjfrontal.envs.vector``), taking turns."""
     if not steps or len(cores) < 2:
         return
     ids = {"discrete": "mjfrontal/FrontalShot-v1", "continuous": "mjfrontal/FrontalShotContinuous-v1"}
@@ -233,13 +237,16 @@ def vector_rows(envs: dict, billboard, live, steps: int, cores: set, repeats: in
     print(f"\nvector envs: Gymnasium's async vector env (forked workers) of {n} envs on cores {sorted(cores)} "
           f"against 1 env on one core, {steps} steps per env; load average before "
           f"{', '.join(f'{x:.1f}' for x in os.getloadavg())}")
-    print(f"{'env':46s} {'1 env':>13s} {f'{n} async envs':>14s} {'ratio':>8s}")
+    print(f"{'env':46s} {'1 env':>10s} {f'{n} async envs':>14s} {'ratio':>7s} {'polling worker':>15s} {'ratio':>7s}")
     for space, (cls, actions) in envs.items():
         for what, f in (("billboard", billboard), ("live heads", live)):
             kwargs = {"faces": f, "backend": "mujoco"}
             best = best_rates({"1": EnvRun(partial(cls, **kwargs), actions[:steps]),
-                               "n": VectorRun(ids[space], kwargs, actions[:steps], n, cores)}, repeats)
-            print(f"{space + ', ' + what:46s} {best['1']:13,.1f} {best['n']:14,.1f} {best['n'] / best['1']:7.2f}x")
+                               "n": VectorRun(ids[space], kwargs, actions[:steps], n, cores),
+                               "poll": VectorRun(ids[space], kwargs, actions[:steps], n, cores, polling_worker)},
+                              repeats)
+            print(f"{space + ', ' + what:46s} {best['1']:10,.1f} {best['n']:14,.1f} {best['n'] / best['1']:6.2f}x "
+                  f"{best['poll']:15,.1f} {best['poll'] / best['1']:6.2f}x")
 
 
 def main():

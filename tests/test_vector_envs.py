@@ -1,10 +1,12 @@
 """Gymnasium's async vector env of the flown envs: forked workers (the default context on Linux), each making its
-own GL contexts, give every sub-env exactly the episode a single env with its seed gives, bit for bit."""
+own GL contexts, give every sub-env exactly the episode a single env with its seed gives, bit for bit, with
+Gymnasium's worker and with mjfrontal's polling one."""
 import gymnasium as gym
 import numpy as np
 import pytest
 
 import mjfrontal  # noqa: F401  (registers the ids)
+from mjfrontal.envs.vector import polling_worker
 
 STEPS = 6
 
@@ -19,9 +21,11 @@ def _episodes(env, seeds, actions):
     return out
 
 
-@pytest.mark.parametrize("env_id, live", [("mjfrontal/FrontalShotContinuous-v1", True),
-                                          ("mjfrontal/FrontalShot-v1", False)])
-def test_async_vector_env_gives_the_single_envs_episodes(env_id, live, synthetic_faces, synthetic_hpid, cache_dir):
+@pytest.mark.parametrize("env_id, live, worker", [("mjfrontal/FrontalShotContinuous-v1", True, None),
+                                                  ("mjfrontal/FrontalShot-v1", False, None),
+                                                  ("mjfrontal/FrontalShot-v1", False, polling_worker)])
+def test_async_vector_env_gives_the_single_envs_episodes(env_id, live, worker, synthetic_faces, synthetic_hpid,
+                                                         cache_dir):
     kwargs = {"cache_dir": str(cache_dir), "backend": "mujoco",
               **({"dataset": "synthetic"} if live else {"hpid": str(synthetic_hpid)})}
     rng = np.random.default_rng(0)
@@ -36,7 +40,8 @@ def test_async_vector_env_gives_the_single_envs_episodes(env_id, live, synthetic
             alone.append(_episodes(env, seed, actions[:, i]))
         finally:
             env.close()
-    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="async", **kwargs)
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="async",
+                       vector_kwargs={"worker": worker} if worker else None, **kwargs)
     try:
         together = _episodes(vec, 3, actions)  # the workers are seeded 3 and 4
     finally:
