@@ -1,8 +1,8 @@
 """A worker for Gymnasium's async vector env that polls its pipe for a moment before it sleeps.
 
 On a virtual machine a core that goes idle halts, and waking it for the next command can cost a millisecond,
-as much as a billboard step (docs/benchmarks.md). Each step of Gymnasium's async vector env is such a round
-trip per worker, so the workers spend their time waking up. This worker runs Gymnasium's own loop
+several billboard steps (docs/benchmarks.md). Each step of Gymnasium's async vector env is a round trip to
+every worker, so a worker that slept between steps pays that each step. This worker runs Gymnasium's own loop
 unchanged; it only waits for each command by polling the pipe for up to :data:`POLL_SECONDS` (yielding the
 core to any other process that wants it) before it blocks, so that a worker stepped again soon is still
 awake::

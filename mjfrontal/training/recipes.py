@@ -154,7 +154,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
               "final tilt's bias crosses zero on persons 1-10, 20 deg (adopted: the main job's since)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
     _main_job("sim2real-24-5", "the main job on rule 24-5's geometry: rule 24-4's with a pitch per pan, where "
-              "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0",
+              "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0 (not adopted)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0, "pan_pitch": _PAN_PITCH_24_5}),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
