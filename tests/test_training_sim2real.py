@@ -137,6 +137,16 @@ def test_the_checkpoints_average_is_scored_and_kept_when_it_does_as_well(tmp_pat
     for path, before in zip(("best.safetensors", "weights/average.safetensors"), weights, strict=True):
         again = load_file(str(out / path))  # rewritten: safetensors orders the metadata as it likes
         assert again.keys() == before.keys() and all(torch.equal(again[k], before[k]) for k in before), path
+    # keep_average (rule 24-6): the same run keeps its average whatever its reward
+    keeping = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10, average=True,
+                         keep_average=True)
+    kept_run = train_dqn(keeping, faces, tmp_path / "keeping", progress=False)
+    assert kept_run["best"]["step"] is None
+    assert (tmp_path / "keeping" / "best.safetensors").read_bytes() == \
+        (tmp_path / "keeping" / "weights" / "average.safetensors").read_bytes()
+    assert (tmp_path / "keeping" / "average.csv").read_bytes() == table  # the same checkpoints, the same average
+    with pytest.raises(ValueError, match=r"keep_average=True without average"):
+        get_preset("smoke", keep_average=True)
     # off (every preset's default): no average is made
     no_average = get_preset("smoke", select_on="test", total_steps=600, eval_every=200, eval_episodes=10)
     train_dqn(no_average, faces, tmp_path / "plain", progress=False)

@@ -40,6 +40,7 @@ HELP = {
     "eval_backend": "the evaluations' backend (none: --backend's); the flown billboard's frames are the replay's",
     "freeze": "keep part of the init_from network fixed: its convolutions or its whole trunk",
     "average": "at the end, score the checkpoints' average and keep it when it does at least as well",
+    "keep_average": "keep the checkpoints' average whatever its reward (needs --average)",
     "look_strength": "the live heads' per-episode look randomisation strength in [0, 1] (0: the plain render)",
 }
 SKIP = ("seed", "preset")  # seed: a flag of its own; preset: the recipe's (--preset names a recipe, as it did)

@@ -95,6 +95,9 @@ class DQNConfig:
     # split is at least the best checkpoint's. The sim-to-real recipe's checkpoints differ by 5-10 degrees on
     # real faces where the held-out procedural persons barely tell them apart
     average: bool = False
+    # keep that average as best.safetensors whatever its reward (rule 24-6: on real faces it beat the held-out
+    # procedural persons' choice); needs ``average``
+    keep_average: bool = False
     # DrQ's random shift of the online estimate's observations by up to this many pixels, targets clean
     # (SVEA; agents/augment.py); 0: none, as the paper
     augment_shift: int = 0
@@ -155,16 +158,20 @@ class DQNConfig:
             bad.append(f"freeze={self.freeze!r} with fused or native (a frozen part runs unfused)")
         if self.init_from is not None and not isinstance(self.init_from, str):
             bad.append(f"init_from={self.init_from!r} (expected a path string or None)")
-        for name in ("average", "td_thread"):
-            if not isinstance(getattr(self, name), bool):
-                bad.append(f"{name}={getattr(self, name)!r} (expected True or False)")
-        for name in AUTO_FLAGS:
-            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool):
-                bad.append(f"{name}={getattr(self, name)!r} (expected True, False or None for auto)")
+        bad += self._flag_errors()
         if self.select_on not in ("train", "test"):
             bad.append(f"select_on={self.select_on!r} (expected 'train' or 'test')")
         if bad:
             raise ValueError("invalid DQN config: " + ", ".join(bad))
+
+    def _flag_errors(self) -> list[str]:
+        bad = [f"{name}={getattr(self, name)!r} (expected True or False)"
+               for name in ("average", "keep_average", "td_thread") if not isinstance(getattr(self, name), bool)]
+        bad += [f"{name}={getattr(self, name)!r} (expected True, False or None for auto)" for name in AUTO_FLAGS
+                if getattr(self, name) is not None and not isinstance(getattr(self, name), bool)]
+        if self.keep_average is True and not self.average:
+            bad.append("keep_average=True without average (the average it keeps is made only with average=True)")
+        return bad
 
     @property
     def exploration_fraction(self) -> float:

@@ -204,7 +204,8 @@ class Run:
     def average(self) -> dict | None:
         """With ``config.average``: the trained checkpoints' weights averaged (``weights/average.safetensors``),
         scored as a checkpoint into ``average.csv`` (and the real HPID's ``real_hpid_average.csv``); it becomes
-        ``best.safetensors`` when its reward on the select_on split is at least the best checkpoint's. Made again
+        ``best.safetensors`` when its reward on the select_on split is at least the best checkpoint's (with
+        ``config.keep_average``, whatever its reward). Made again
         from the files each time, so a resumed run gives the same one. Returns its row when it became
         ``best.safetensors``, else None."""
         steps = [int(r["step"]) for r in self.table3.rows() if r["step"] > 0]
@@ -226,7 +227,7 @@ class Run:
         key = f"{self.config.select_on}_reward"
         best = self.evals.best_row()
         assert best is not None  # steps holds trained checkpoints
-        if rows[0][key] < best[key]:
+        if rows[0][key] < best[key] and not self.config.keep_average:
             return None
         self.evals.keep_as_best(path)
         return rows[0]

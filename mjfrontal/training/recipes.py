@@ -127,9 +127,10 @@ _MAIN_JOB_CONFIG: dict[str, object] = {
     "average": True, "backend": "mujoco", "eval_backend": "lookup"}
 
 
-def _main_job(name: str, summary: str, **changes: Any) -> Recipe:
-    """The main job's recipe (a pose trunk of 12 epochs, then the DQN) with ``changes``."""
-    return Recipe(name, summary, config=_MAIN_JOB_CONFIG, trunk={"epochs": 12}, **changes)
+def _main_job(name: str, summary: str, config: dict | None = None, **changes: Any) -> Recipe:
+    """The main job's recipe (a pose trunk of 12 epochs, then the DQN) with ``config`` over its config and
+    ``changes``."""
+    return Recipe(name, summary, config={**_MAIN_JOB_CONFIG, **(config or {})}, trunk={"epochs": 12}, **changes)
 
 
 # rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md), and the main job's
@@ -156,6 +157,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-5", "the main job on rule 24-5's geometry: rule 24-4's with a pitch per pan, where "
               "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0 (not adopted)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0, "pan_pitch": _PAN_PITCH_24_5}),
+    _main_job("sim2real-24-6", "the main job on rule 24-4's geometry keeping its checkpoints' average whatever "
+              "its held-out reward (rule 24-6)", config={"keep_average": True},
+              capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),
