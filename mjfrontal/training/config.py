@@ -95,8 +95,8 @@ class DQNConfig:
     # split is at least the best checkpoint's. The sim-to-real recipe's checkpoints differ by 5-10 degrees on
     # real faces where the held-out procedural persons barely tell them apart
     average: bool = False
-    # keep that average as best.safetensors whatever its reward (rule 24-6: on real faces it beat the held-out
-    # procedural persons' choice); needs ``average``
+    # keep that average as best.safetensors whatever its reward (rule 24-6, docs/sim2real-recipe.md); needs
+    # ``average``
     keep_average: bool = False
     # DrQ's random shift of the online estimate's observations by up to this many pixels, targets clean
     # (SVEA; agents/augment.py); 0: none, as the paper

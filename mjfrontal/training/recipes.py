@@ -158,7 +158,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
               "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0 (not adopted)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0, "pan_pitch": _PAN_PITCH_24_5}),
     _main_job("sim2real-24-6", "the main job on rule 24-4's geometry keeping its checkpoints' average whatever "
-              "its held-out reward (rule 24-6)", config={"keep_average": True},
+              "its held-out reward (rule 24-6; not adopted)", config={"keep_average": True},
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
