@@ -187,6 +187,15 @@ def _export_onnx(args: argparse.Namespace) -> int:
     return 0
 
 
+def _ensemble(args: argparse.Namespace) -> int:
+    from .agents.ensemble import ensemble_qnets
+
+    check_output(args.out, "--out", (".safetensors",))
+    print(f"wrote {ensemble_qnets(args.members, args.out)}: greedy on the mean Q-value of {len(args.members)} "
+          "Q-networks")
+    return 0
+
+
 def _video(args: argparse.Namespace) -> int:
     from .agents import make_agent
     from .data import load_faces
@@ -263,6 +272,16 @@ def _add_export_onnx(sub) -> None:
     ex.add_argument("--agent", required=True, metavar="SPEC", help="keras:PATH or PATH.safetensors (a DQN)")
     ex.add_argument("--out", required=True, metavar="FILE.onnx")
     ex.set_defaults(func=_export_onnx)
+
+
+def _add_ensemble(sub) -> None:
+    en = sub.add_parser("ensemble", help="one agent greedy on the mean Q-value of several trained DQNs",
+                        description="Write the Q-networks MEMBER... (each a DQN's .safetensors, e.g. the "
+                                    "best.safetensors of runs of other seeds) as one ensemble file, an agent greedy "
+                                    "on their mean Q-value: evaluate it with --agent OUT.safetensors.")
+    en.add_argument("members", nargs="+", metavar="MEMBER", help="a DQN's .safetensors; at least two")
+    en.add_argument("--out", required=True, metavar="FILE.safetensors")
+    en.set_defaults(func=_ensemble)
 
 
 def _add_video(sub) -> None:
@@ -350,7 +369,8 @@ def build_parser() -> argparse.ArgumentParser:
                                      "shooting: simulator, agents and the paper's benchmark.")
     parser.add_argument("--version", action="version", version=f"mjfrontal {__version__}")
     sub = parser.add_subparsers(dest="command", required=True)
-    for add in (_add_evaluate, _add_train, _add_export_onnx, _add_video, _add_track, _add_sweep, _add_synth_hpid):
+    for add in (_add_evaluate, _add_train, _add_export_onnx, _add_ensemble, _add_video, _add_track, _add_sweep,
+                _add_synth_hpid):
         add(sub)
     return parser
 

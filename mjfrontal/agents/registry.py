@@ -10,7 +10,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from ..data.grid import check_target
-from . import pose, qnet, rates
+from . import ensemble, pose, qnet, rates
 from .policies import Agent, OracleAgent, StayAgent, keras_agent
 from .weights import read_metadata
 
@@ -33,6 +33,7 @@ def register_suffix(suffix: str, loader: Loader) -> None:
 
 
 register_format(qnet.FORMAT, lambda path, target: qnet.load_qnet(path))
+register_format(ensemble.FORMAT, lambda path, target: ensemble.load_qnet_ensemble(path))
 register_format(pose.FORMAT, lambda path, target: pose.PoseControllerAgent(
     pose.load_pose_net(path), name=f"pose regressor:{Path(path).name}", target=target))
 register_format(rates.FORMAT, lambda path, target: rates.load_rate_agent(path))

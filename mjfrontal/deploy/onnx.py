@@ -21,20 +21,22 @@ class _Deployed(torch.nn.Module):
     """Raw frames in, Q-values out. The preprocessing (the authors' BGR flip and mean, or our / 255) is a
     per-pixel affine map of the colour channels, so it is folded into the first convolution (valid padding:
     every tap sees a real pixel), exactly up to float rounding; it leaves only a cast and a transpose in front
-    of the network, where onnxruntime otherwise spent half of a frame's time."""
+    of the network, where onnxruntime otherwise spent half of a frame's time. An ensemble
+    (:class:`~mjfrontal.agents.ensemble.QEnsemble`) has it folded into each member's first convolution."""
 
     def __init__(self, agent: QNetworkAgent):
         super().__init__()
         self.net = copy.deepcopy(agent.net).eval()
-        conv = self.net.features[0]
+        convs = [member.features[0] for member in getattr(self.net, "members", [self.net])]
         a, d = _channel_affine(agent.preprocess)
-        if a is None or conv.padding != (0, 0):
+        if a is None or any(conv.padding != (0, 0) for conv in convs):
             self.net, self.preprocess = agent.net, agent.preprocess  # not foldable: keep it as it is
             return
         with torch.no_grad():
-            w = conv.weight.double()
-            conv.bias.copy_(conv.bias.double() + torch.einsum("ocij,c->o", w, d))
-            conv.weight.copy_(torch.einsum("ocij,ck->okij", w, a))
+            for conv in convs:
+                w = conv.weight.double()
+                conv.bias.copy_(conv.bias.double() + torch.einsum("ocij,c->o", w, d))
+                conv.weight.copy_(torch.einsum("ocij,ck->okij", w, a))
         self.preprocess = _to_nchw_float
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:

@@ -9,6 +9,7 @@ import dataclasses
 import math
 import shlex
 import sys
+from pathlib import Path
 
 from ..agents.extractors import FREEZE
 from ..arguments import TargetAction, parsed, run_command, seed
@@ -165,6 +166,10 @@ def run(args: argparse.Namespace) -> int:
     summary = train(recipe, seed=seed if args.seed is None else args.seed, out=args.out, hpid=args.hpid,
                     dataset=args.dataset, cache_dir=args.cache_dir, resume=args.resume, progress=args.progress,
                     **{**started_with, **overrides_of(args, recipe)})
+    if "members" in summary:  # an ensemble recipe
+        print(f"trained {len(summary['members'])} members; run folder {summary['out_dir']}; the agent greedy on "
+              f"their mean Q-value -> {summary['best']}", file=sys.stderr)
+        return 0
     if "steps" not in summary:  # a pose regressor
         print(f"wrote {summary['path']}", file=sys.stderr)
         return 0
@@ -186,7 +191,8 @@ def how_to_go_on(args: argparse.Namespace, command: str, argv: list[str]) -> str
 
     recipe = recipe_of(args)[0]
     out = args.out or default_out(recipe)
-    if recipe.algorithm != "dqn" or not list_checkpoints(out):
+    started = any(list_checkpoints(folder) for folder in (Path(out), *Path(out).glob("member*")))
+    if recipe.algorithm != "dqn" or not started:
         return f"{out} has no checkpoint yet: the same command starts the run again"
     again = [*argv, *([] if "--resume" in argv else ["--resume"])]
     return f"{out} resumes from its last checkpoint with: {command} {shlex.join(again)}"

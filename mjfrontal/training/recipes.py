@@ -27,6 +27,7 @@ from ..data.sources import DATASETS
 ALGORITHMS = ("dqn", "ppo", "pose")
 TRUNK_FILE = "trunk.safetensors"  # the recipe's first stage, in the run folder
 RECIPE_FILE = "recipe.json"
+MEMBER_SUMMARY = "summary.json"  # an ensemble's member that finished: its run's summary
 
 
 @dataclass(frozen=True)
@@ -47,6 +48,9 @@ class Recipe:
     :param capture: :class:`~mjfrontal.data.synthetic.capture.Capture` fields set over the sim-to-real set's
         (``SIM2REAL_CAPTURE``): how its procedural heads are photographed (a ``sim2real`` data set only)
     :param threads: torch threads of a pose recipe (a DQN or PPO config carries its own)
+    :param members: DQN runs of this recipe, each with its own seed (its trunk's too), whose Q-networks make
+        one agent greedy on their mean Q-value (:mod:`~mjfrontal.agents.ensemble`); seed s has the member
+        seeds ``members * (s - 1) + 1`` to ``members * s``. 1: a single run
     """
     name: str
     summary: str
@@ -58,6 +62,7 @@ class Recipe:
     crop: str = "annotated"
     capture: Mapping[str, object] = field(default_factory=dict)
     threads: int = 1
+    members: int = 1
 
     def __post_init__(self):
         object.__setattr__(self, "config", dict(self.config))  # a copy: the recipe is not changed through it
@@ -72,6 +77,10 @@ class Recipe:
         if self.crop == "detector" and self.dataset == "synthetic":
             bad.append("crop='detector' with dataset='synthetic' (the detector crops the HPID's frames or the "
                        "sim-to-real set's)")
+        if not isinstance(self.members, int) or isinstance(self.members, bool) or self.members < 1:
+            bad.append(f"members={self.members!r} (expected an integer >= 1)")
+        elif self.members > 1 and self.algorithm != "dqn":
+            bad.append(f"members={self.members} with algorithm={self.algorithm!r} (an ensemble is of DQNs)")
         if self.capture and self.dataset != "sim2real":
             bad.append(f"capture with dataset={self.dataset!r} (the capture photographs the sim-to-real set)")
         if bad:
@@ -90,6 +99,10 @@ class Recipe:
 
     def replace(self, **changes) -> Recipe:
         return dataclasses.replace(self, **changes)
+
+    def member_seeds(self, seed: int) -> tuple[int, ...]:
+        """The seeds of the runs that make seed ``seed`` of this recipe (``(seed,)`` for a single run)."""
+        return tuple(range(self.members * (seed - 1) + 1, self.members * seed + 1)) if self.members > 1 else (seed,)
 
     @property
     def stages(self) -> tuple[str, ...]:
@@ -160,6 +173,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-6", "the main job on rule 24-4's geometry keeping its checkpoints' average whatever "
               "its held-out reward (rule 24-6; not adopted)", config={"keep_average": True},
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
+    _main_job("sim2real-ensemble", "rule 24-7: three main jobs of the shipped recipe (member seeds 3s-2 .. 3s), "
+              "one agent greedy on their mean Q-value", capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0},
+              members=3),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),
@@ -269,6 +285,9 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
         out = Path(out) if out is not None else default_out(recipe)
     stage_trunk = recipe.trunk is not None and "init_from" not in overrides
     config = recipe.make_config(seed, **overrides)  # bad settings fail before the data loads
+    if recipe.members > 1:
+        return _train_members(recipe, config.seed, out, resume, overrides, hpid=hpid, cache_dir=cache_dir,
+                              progress=progress)
     _check_out(recipe, out, resume, stage_trunk)
     faces, real = load_data(recipe, hpid, cache_dir, progress)
     if recipe.algorithm == "pose":
@@ -289,6 +308,35 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
         config = config.replace(init_from=str(trunk))
     return train_dqn(config, faces, out, resume=resuming, progress=progress, real_faces=real,
                      new_run_checked=not resuming, records=_record(recipe, seed, overrides))
+
+
+def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides: dict, **data) -> dict:
+    """An ensemble recipe: each member a run of its own in ``out/member<i>``, one after another (a member that
+    finished is not run again on ``resume``), then their ``best.safetensors`` as one ensemble,
+    ``out/best.safetensors``."""
+    from ..agents.ensemble import ensemble_qnets
+    from ..files import check_output_dir
+    from .checkpoint import list_checkpoints
+    from .logs import write_records
+
+    check_output_dir(out, "--out")
+    if not resume and any(list_checkpoints(folder) for folder in out.glob("member*")):
+        raise FileExistsError(f"{out} already holds a run: resume it (--resume) or choose another folder")
+    if resume and not (out / RECIPE_FILE).is_file():
+        raise FileNotFoundError(f"cannot resume: no {out / RECIPE_FILE} (no ensemble run was started in {out})")
+    out.mkdir(parents=True, exist_ok=True)
+    write_records(out, _record(recipe, seed, overrides))
+    member, summaries = recipe.replace(members=1), []
+    for i, member_seed in enumerate(recipe.member_seeds(seed), 1):
+        folder = out / f"member{i}"
+        done = folder / MEMBER_SUMMARY
+        if not done.is_file():
+            summary = train(member, seed=member_seed, out=folder, resume=folder.is_dir(), **data, **overrides)
+            write_records(folder, {MEMBER_SUMMARY: json.loads(json.dumps(summary, default=str))})
+        summaries.append(json.loads(done.read_text()))
+    best = ensemble_qnets([out / f"member{i}" / "best.safetensors" for i in range(1, recipe.members + 1)],
+                          out / "best.safetensors")
+    return {"out_dir": str(out), "members": summaries, "best": str(best)}
 
 
 def _check_out(recipe: Recipe, out: Path, resume: bool, stage_trunk: bool) -> None:
