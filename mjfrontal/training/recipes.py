@@ -174,8 +174,7 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
               "its held-out reward (rule 24-6; not adopted)", config={"keep_average": True},
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
     _main_job("sim2real-ensemble", "rule 24-7: three main jobs of the shipped recipe (member seeds 3s-2 .. 3s), "
-              "one agent greedy on their mean Q-value", capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0},
-              members=3),
+              "one agent greedy on their mean Q-value", members=3),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),
