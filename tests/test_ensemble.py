@@ -6,6 +6,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import torch
+from safetensors import safe_open
 from safetensors.torch import load_file, save_file
 
 from mjfrontal.agents import make_agent
@@ -19,7 +20,7 @@ from mjfrontal.training.recipes import Recipe, get_recipe
 pytestmark = pytest.mark.usefixtures("one_thread")
 MODELS = Path(__file__).resolve().parents[1] / "models"
 MEMBERS = [MODELS / "dqn-default-hpid.safetensors", MODELS / "dqn-default-synthetic.safetensors",
-           MODELS / "sim2real-dqn.safetensors"]  # three shipped DQNs
+           MODELS / "sim2real-dqn-v3.safetensors"]  # three shipped DQNs
 SHORT = {"total_steps": 200, "eval_every": 100, "eval_episodes": 2}
 
 
@@ -85,8 +86,8 @@ def test_bad_member_counts_are_refused():
         Recipe("x", "", members=0)
     with pytest.raises(ValueError, match="members=2 with algorithm='pose'"):
         Recipe("x", "", algorithm="pose", members=2)
-    assert get_recipe("sim2real-ensemble").member_seeds(3) == (7, 8, 9)
-    assert get_recipe("sim2real").member_seeds(3) == (3,)
+    assert get_recipe("sim2real").member_seeds(3) == (7, 8, 9)  # the main job's seed 3, as shipped
+    assert get_recipe("sim2real-24-4").member_seeds(3) == (3,)
 
 
 def _same(a, b):
@@ -102,6 +103,9 @@ def test_an_ensemble_recipe_trains_the_runs_of_its_member_seeds_and_resumes(tmp_
     alone = train("smoke", seed=4, out=tmp_path / "alone", cache_dir=cache_dir, progress=False, **SHORT)
     assert _same(out / "member2" / "best.safetensors", alone["best"]["path"])  # member 2 of seed 2 is seed 4
     assert json.loads((out / "member1" / "config.json").read_text())["seed"] == 3
+    with safe_open(str(out / "best.safetensors"), "pt") as f:
+        assert {k: f.metadata()[k] for k in ("recipe", "seed", "member_seeds")} == {
+            "recipe": "smoke-pair", "seed": "2", "member_seeds": "3,4"}
     ensemble = load_file(str(out / "best.safetensors"))
     member1 = load_file(str(out / "member1" / "best.safetensors"))
     assert all(torch.equal(ensemble[f"member0.{k}"], v) for k, v in member1.items())
@@ -117,3 +121,14 @@ def test_an_ensemble_recipe_trains_the_runs_of_its_member_seeds_and_resumes(tmp_
     assert again["members"][0] == summary["members"][0]
     assert _same(out / "member2" / "best.safetensors", alone["best"]["path"])
     assert (out / "best.safetensors").is_file()
+
+
+def test_adabn_of_an_ensemble_adapts_each_member_as_alone(tmp_path, frames):
+    from mjfrontal.agents.adapt import adapt_batch_norm
+    from mjfrontal.agents.qnet import rgb01_preprocess
+
+    agent = load_qnet_ensemble(ensemble_qnets(MEMBERS[:2], tmp_path / "e.safetensors"))
+    adapted = adapt_batch_norm(agent.net, frames, rgb01_preprocess)
+    for member, alone in zip(adapted.members, MEMBERS[:2], strict=True):
+        expected = adapt_batch_norm(load_qnet(alone).net, frames, rgb01_preprocess).state_dict()
+        assert all(torch.equal(v, expected[k]) for k, v in member.state_dict().items())

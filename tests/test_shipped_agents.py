@@ -18,7 +18,10 @@ SHIPPED = [
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (7.79, 11.64, 9.90), (9.12, 10.71, 6.84)),
+    # rule 24-7: three members (seeds 7, 8, 9), greedy on their mean Q-value
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (6.65, 12.30, 11.52), (6.57, 10.65, 11.16)),
+    # the main job's model until rule 24-7 (rule 24-4, one run, seed 1) and its trunk
+    ("sim2real-dqn-v3.safetensors", "hpid", "lookup", (7.79, 11.64, 9.90), (9.12, 10.71, 6.84)),
     ("sim2real-pose.safetensors", "hpid", "lookup", (6.68, 12.75, 8.43), (8.58, 9.99, 5.61)),
     # the main job's model and trunk before rule 24-4 calibrated the sim's frontal (no pitch)
     ("sim2real-dqn-v2.safetensors", "hpid", "lookup", (3.27, 23.10, 7.65), (3.80, 20.97, 6.03)),

@@ -14,8 +14,11 @@ import sys
 
 import numpy as np
 
+from mjfrontal.agents import make_agent
 from mjfrontal.agents.adapt import adapt_batch_norm
-from mjfrontal.agents.qnet import load_qnet, rgb01_preprocess, save_qnet
+from mjfrontal.agents.ensemble import QEnsemble, save_qnet_ensemble
+from mjfrontal.agents.policies import QNetworkAgent
+from mjfrontal.agents.qnet import rgb01_preprocess, save_qnet
 from mjfrontal.data import load_hpid
 
 PERSONS = range(1, 11)  # the development persons: the frames a team filmed without labels
@@ -23,18 +26,24 @@ PERSONS = range(1, 11)  # the development persons: the frames a team filmed with
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--agent", required=True, help="a DQN we trained (safetensors)")
+    parser.add_argument("--agent", required=True, help="a DQN we trained, or an ensemble of them (safetensors)")
     parser.add_argument("--hpid", required=True, help="the real HPID; only persons 1-10's images are read")
     parser.add_argument("--out", required=True, help="the adapted agent (safetensors)")
     parser.add_argument("--cache-dir", default=None)
     args = parser.parse_args(argv)
-    agent = load_qnet(args.agent)
+    agent = make_agent(args.agent)
+    if not isinstance(agent, QNetworkAgent) or agent.preprocess is not rgb01_preprocess:
+        parser.error(f"--agent {args.agent}: expected a DQN we trained or an ensemble of them")
     real = load_hpid(args.hpid, cache_dir=args.cache_dir)
     series = [s for s in range(real.n_series) if s // 2 + 1 in PERSONS]
     images = np.asarray(real.crops[series]).reshape(-1, 64, 64, 3)  # every pose; the labels are never read
-    adapted = adapt_batch_norm(agent.net, images, rgb01_preprocess)
-    save_qnet(adapted, args.out, adapted_from=args.agent, adapted_on=f"unlabeled real HPID crops of persons "
-              f"{PERSONS.start}-{PERSONS.stop - 1} ({len(images)} images), AdaBN")
+    adapted = adapt_batch_norm(agent.net, images, rgb01_preprocess)  # an ensemble: each member's statistics
+    note = {"adapted_from": args.agent, "adapted_on": f"unlabeled real HPID crops of persons {PERSONS.start}-"
+            f"{PERSONS.stop - 1} ({len(images)} images), AdaBN"}
+    if isinstance(adapted, QEnsemble):
+        save_qnet_ensemble(list(adapted.members), args.out, **note)
+    else:
+        save_qnet(adapted, args.out, **note)
     print(f"wrote {args.out}: batch norm statistics of {len(images)} unlabeled crops", file=sys.stderr)
     return 0
 

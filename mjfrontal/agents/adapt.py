@@ -8,17 +8,18 @@ from __future__ import annotations
 
 import copy
 from collections.abc import Callable
+from typing import TypeVar
 
 import numpy as np
 import torch
 from torch import nn
 
 from ..data.grid import OBS_SHAPE
-from .network import TableINet
+
+M = TypeVar("M", bound=nn.Module)  # a TableINet, or an ensemble of them (each member's layers adapted)
 
 
-def adapt_batch_norm(net: TableINet, images: np.ndarray,
-                     preprocess: Callable[[torch.Tensor], torch.Tensor]) -> TableINet:
+def adapt_batch_norm(net: M, images: np.ndarray, preprocess: Callable[[torch.Tensor], torch.Tensor]) -> M:
     """A copy of ``net`` (eval mode) whose batch norm running statistics are those of ``images``:
     (N, 64, 64, 3) uint8 RGB observations, passed through ``preprocess`` as the agent feeds its network.
 

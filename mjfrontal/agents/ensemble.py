@@ -49,13 +49,14 @@ def save_qnet_ensemble(members: Sequence[TableINet], path: str | os.PathLike, **
     return path
 
 
-def ensemble_qnets(paths: Sequence[str | os.PathLike], out: str | os.PathLike) -> Path:
-    """The ensemble of the Q-network files ``paths`` (``best.safetensors`` of runs), written to ``out``; every
-    file is read and checked before ``out`` is written."""
+def ensemble_qnets(paths: Sequence[str | os.PathLike], out: str | os.PathLike, **metadata) -> Path:
+    """The ensemble of the Q-network files ``paths`` (``best.safetensors`` of runs), written to ``out`` with
+    ``metadata`` (default: the files' paths as ``sources``); every file is read and checked before ``out`` is
+    written."""
     if len(paths) < 2:
         raise ValueError(f"an ensemble needs at least 2 Q-network files, got {len(paths)}")
     nets = [load_table_i(p, QNET_FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network") for p in paths]
-    return save_qnet_ensemble(nets, out, sources=",".join(str(p) for p in paths))
+    return save_qnet_ensemble(nets, out, **(metadata or {"sources": ",".join(str(p) for p in paths)}))
 
 
 def load_qnet_ensemble(path: str | os.PathLike, name: str | None = None) -> QNetworkAgent:

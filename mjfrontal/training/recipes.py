@@ -154,8 +154,9 @@ _FORMER_GEOMETRY: dict[str, object] = {"head_pitch": 0.0, "box_raise": 0.09, "bo
 _PAN_PITCH_24_5 = [-23.5, -30.5, -28.0, -20.5, -8.0, 0.0, 0.0, -7.0, -13.0, -23.5, -23.5, -23.0, -19.0]
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
-    _main_job("sim2real", "the main job: a pose trunk, then the DQN, on the sim-to-real set alone (no real "
-              "pixel); its held-out procedural persons pick the checkpoint"),
+    _main_job("sim2real", "the main job (rule 24-7): three members, each a pose trunk, then the DQN, on the "
+              "sim-to-real set alone (no real pixel), its held-out procedural persons picking the checkpoint; one "
+              "agent greedy on their mean Q-value", members=3),
     _main_job("sim2real-24-1", "the main job on rule 24-1's landmark geometry: label 0 seen from 14 deg below "
               "(the camera lowered), the box re-placed (not adopted; docs/sim2real-recipe.md)",
               capture=_LANDMARK_GEOMETRY),
@@ -164,8 +165,8 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
               capture={**_LANDMARK_GEOMETRY, "pitch_frame": "head"}),
     _main_job("sim2real-24-3", "the main job on rule 24-3's geometry: rule 24-1's with the pitch the network asks "
               "for, 28 deg (the camera lowered; not adopted)", capture={**_LANDMARK_GEOMETRY, "head_pitch": 28.0}),
-    _main_job("sim2real-24-4", "the main job on rule 24-4's geometry: rule 24-1's with the pitch at which the "
-              "final tilt's bias crosses zero on persons 1-10, 20 deg (adopted: the main job's since)",
+    _main_job("sim2real-24-4", "one member of the main job: rule 24-1's geometry with the pitch at which the "
+              "final tilt's bias crosses zero on persons 1-10, 20 deg (adopted; the main job until rule 24-7)",
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
     _main_job("sim2real-24-5", "the main job on rule 24-5's geometry: rule 24-4's with a pitch per pan, where "
               "rule 24-4's trunks read the real persons 1-10 of label tilt 0 at tilt 0 (not adopted)",
@@ -173,8 +174,6 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-6", "the main job on rule 24-4's geometry keeping its checkpoints' average whatever "
               "its held-out reward (rule 24-6; not adopted)", config={"keep_average": True},
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
-    _main_job("sim2real-ensemble", "rule 24-7: three main jobs of the shipped recipe (member seeds 3s-2 .. 3s), "
-              "one agent greedy on their mean Q-value", members=3),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),
@@ -333,8 +332,10 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
             summary = train(member, seed=member_seed, out=folder, resume=folder.is_dir(), **data, **overrides)
             write_records(folder, {MEMBER_SUMMARY: json.loads(json.dumps(summary, default=str))})
         summaries.append(json.loads(done.read_text()))
+    seeds = recipe.member_seeds(seed)
     best = ensemble_qnets([out / f"member{i}" / "best.safetensors" for i in range(1, recipe.members + 1)],
-                          out / "best.safetensors")
+                          out / "best.safetensors", recipe=recipe.name, seed=seed,
+                          member_seeds=",".join(map(str, seeds)))
     return {"out_dir": str(out), "members": summaries, "best": str(best)}
 
 
