@@ -2,7 +2,7 @@
 tilt-bias fix of rule 24-4 (docs/sim2real-recipe.md): ``docs/sim2real_bias.png``.
 
     python docs/make_bias_figure.py --hpid ../shared/hpid --before models/sim2real-dqn-v2.safetensors \\
-        --after models/sim2real-dqn.safetensors
+        --after models/sim2real-dqn-v3.safetensors
 """
 import argparse
 from itertools import pairwise
@@ -38,7 +38,7 @@ def main() -> None:
     parser.add_argument("--before", required=True, help="the agent before the fix")
     parser.add_argument("--after", required=True, help="the agent after it")
     parser.add_argument("--before-label", default="before (sim2real-dqn-v2, no pitch)")
-    parser.add_argument("--after-label", default="after (sim2real-dqn, rule 24-4)")
+    parser.add_argument("--after-label", default="after (sim2real-dqn-v3, rule 24-4)")
     parser.add_argument("--out", default=str(HERE / "sim2real_bias.png"))
     args = parser.parse_args()
     faces = load_hpid(args.hpid)
