@@ -324,15 +324,14 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
         raise FileNotFoundError(f"cannot resume: no {out / RECIPE_FILE} (no ensemble run was started in {out})")
     out.mkdir(parents=True, exist_ok=True)
     write_records(out, _record(recipe, seed, overrides))
-    member, summaries = recipe.replace(members=1), []
-    for i, member_seed in enumerate(recipe.member_seeds(seed), 1):
+    member, seeds, summaries = recipe.replace(members=1), recipe.member_seeds(seed), []
+    for i, member_seed in enumerate(seeds, 1):
         folder = out / f"member{i}"
         done = folder / MEMBER_SUMMARY
         if not done.is_file():
             summary = train(member, seed=member_seed, out=folder, resume=folder.is_dir(), **data, **overrides)
             write_records(folder, {MEMBER_SUMMARY: json.loads(json.dumps(summary, default=str))})
         summaries.append(json.loads(done.read_text()))
-    seeds = recipe.member_seeds(seed)
     best = ensemble_qnets([out / f"member{i}" / "best.safetensors" for i in range(1, recipe.members + 1)],
                           out / "best.safetensors", recipe=recipe.name, seed=seed,
                           member_seeds=",".join(map(str, seeds)))
