@@ -284,8 +284,10 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
     stage_trunk = recipe.trunk is not None and "init_from" not in overrides
     config = recipe.make_config(seed, **overrides)  # bad settings fail before the data loads
     if recipe.members > 1:
-        return _train_members(recipe, config.seed, out, resume, overrides, hpid=hpid, cache_dir=cache_dir,
-                              progress=progress)
+        if not (resume and (out / "config.json").is_file()):
+            return _train_members(recipe, config.seed, out, resume, overrides, hpid=hpid, cache_dir=cache_dir,
+                                  progress=progress)
+        recipe = recipe.replace(members=1)  # the folder holds one run (e.g. made without a recipe): resume it
     _check_out(recipe, out, resume, stage_trunk)
     faces, real = load_data(recipe, hpid, cache_dir, progress)
     if recipe.algorithm == "pose":
@@ -321,7 +323,8 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
     if not resume and any(list_checkpoints(folder) for folder in out.glob("member*")):
         raise FileExistsError(f"{out} already holds a run: resume it (--resume) or choose another folder")
     if resume and not (out / RECIPE_FILE).is_file():
-        raise FileNotFoundError(f"cannot resume: no {out / RECIPE_FILE} (no ensemble run was started in {out})")
+        raise FileNotFoundError(f"cannot resume: no {out / RECIPE_FILE} or {out / 'config.json'} (no run was "
+                                f"started in {out})")
     out.mkdir(parents=True, exist_ok=True)
     write_records(out, _record(recipe, seed, overrides))
     member, seeds, summaries = recipe.replace(members=1), recipe.member_seeds(seed), []
