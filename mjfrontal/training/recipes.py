@@ -140,10 +140,12 @@ _MAIN_JOB_CONFIG: dict[str, object] = {
     "average": True, "backend": "mujoco", "eval_backend": "lookup"}
 
 
-def _main_job(name: str, summary: str, config: dict | None = None, **changes: Any) -> Recipe:
-    """The main job's recipe (a pose trunk of 12 epochs, then the DQN) with ``config`` over its config and
-    ``changes``."""
-    return Recipe(name, summary, config={**_MAIN_JOB_CONFIG, **(config or {})}, trunk={"epochs": 12}, **changes)
+def _main_job(name: str, summary: str, config: dict | None = None, trunk_epochs: int = 12,
+              **changes: Any) -> Recipe:
+    """The main job's recipe (a pose trunk of ``trunk_epochs`` epochs, then the DQN) with ``config`` over its
+    config and ``changes``."""
+    return Recipe(name, summary, config={**_MAIN_JOB_CONFIG, **(config or {})}, trunk={"epochs": trunk_epochs},
+                  **changes)
 
 
 # rule 24-1's landmark fit on the real persons 1-10 at pan 0 (docs/sim2real-recipe.md), and the main job's
@@ -174,6 +176,9 @@ RECIPES: dict[str, Recipe] = {r.name: r for r in (
     _main_job("sim2real-24-6", "the main job on rule 24-4's geometry keeping its checkpoints' average whatever "
               "its held-out reward (rule 24-6; not adopted)", config={"keep_average": True},
               capture={**_LANDMARK_GEOMETRY, "head_pitch": 20.0}),
+    _main_job("sim2real-24-8", "rule 24-7's three members, each a third of the work: a 4-epoch trunk, then 12.5k "
+              "DQN steps, its one checkpoint kept (rule 24-8)", members=3, trunk_epochs=4,
+              config={"total_steps": 12_500, "eval_every": 12_500, "average": False}),
     _main_job("sim2real-detector", "the main job before rule 24-4 on the face detector's crops of the sim-to-real "
               "set's frames, to fly on the detector's crops of real frames (no real pixel)", crop="detector",
               capture=_FORMER_GEOMETRY),
