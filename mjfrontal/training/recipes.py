@@ -295,6 +295,12 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
         recipe = recipe.replace(members=1)  # the folder holds one run (e.g. made without a recipe): resume it
     _check_out(recipe, out, resume, stage_trunk)
     faces, real = load_data(recipe, hpid, cache_dir, progress)
+    return _run(recipe, config, seed, out, resume, stage_trunk, faces, real, overrides, progress)
+
+
+def _run(recipe: Recipe, config, seed: int | None, out: Path, resume: bool, stage_trunk: bool, faces, real,
+         overrides: dict, progress: bool) -> dict:
+    """One run of ``recipe`` on data already loaded, into the checked folder ``out``."""
     if recipe.algorithm == "pose":
         from .config import torch_threads
         from .pose import train_pose
@@ -315,7 +321,8 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
                      new_run_checked=not resuming, records=_record(recipe, seed, overrides))
 
 
-def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides: dict, **data) -> dict:
+def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides: dict, hpid, cache_dir,
+                   progress: bool) -> dict:
     """An ensemble recipe: each member a run of its own in ``out/member<i>``, one after another (a member that
     finished is not run again on ``resume``), then their ``best.safetensors`` as one ensemble,
     ``out/best.safetensors``."""
@@ -332,12 +339,18 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
                                 f"started in {out})")
     out.mkdir(parents=True, exist_ok=True)
     write_records(out, _record(recipe, seed, overrides))
-    member, seeds, summaries = recipe.replace(members=1), recipe.member_seeds(seed), []
+    member, seeds, summaries, loaded = recipe.replace(members=1), recipe.member_seeds(seed), [], None
+    stage_trunk = member.trunk is not None and "init_from" not in overrides
     for i, member_seed in enumerate(seeds, 1):
         folder = out / f"member{i}"
         done = folder / MEMBER_SUMMARY
         if not done.is_file():
-            summary = train(member, seed=member_seed, out=folder, resume=folder.is_dir(), **data, **overrides)
+            resuming = folder.is_dir()
+            _check_out(member, folder, resuming, stage_trunk)
+            loaded = loaded or load_data(member, hpid, cache_dir, progress)  # once for all the members
+            faces, real = loaded
+            summary = _run(member, member.make_config(member_seed, **overrides), member_seed, folder, resuming,
+                           stage_trunk, faces, real, overrides, progress)
             write_records(folder, {MEMBER_SUMMARY: json.loads(json.dumps(summary, default=str))})
         summaries.append(json.loads(done.read_text()))
     best = ensemble_qnets([out / f"member{i}" / "best.safetensors" for i in range(1, recipe.members + 1)],
