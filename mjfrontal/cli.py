@@ -191,8 +191,9 @@ def _ensemble(args: argparse.Namespace) -> int:
     from .agents.ensemble import ensemble_qnets
 
     check_output(args.out, "--out", (".safetensors",))
-    print(f"wrote {ensemble_qnets(args.members, args.out)}: greedy on the mean Q-value of {len(args.members)} "
-          "Q-networks")
+    what = "mirror average of the mean Q-value" if args.mirror else "mean Q-value"
+    print(f"wrote {ensemble_qnets(args.members, args.out, args.mirror)}: greedy on the {what} of "
+          f"{len(args.members)} Q-networks")
     return 0
 
 
@@ -281,6 +282,9 @@ def _add_ensemble(sub) -> None:
                                     "on their mean Q-value: evaluate it with --agent OUT.safetensors.")
     en.add_argument("members", nargs="+", metavar="MEMBER", help="a DQN's .safetensors; at least two")
     en.add_argument("--out", required=True, metavar="FILE.safetensors")
+    en.add_argument("--mirror", action="store_true",
+                    help="greedy on the mean of the Q-values of the frame and of the frame mirrored left to right, "
+                         "left and right swapped (rule 24-9, docs/sim2real-recipe.md)")
     en.set_defaults(func=_ensemble)
 
 

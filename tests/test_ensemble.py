@@ -11,6 +11,7 @@ from safetensors.torch import load_file, save_file
 
 from mjfrontal.agents import make_agent
 from mjfrontal.agents.ensemble import ensemble_qnets, load_qnet_ensemble
+from mjfrontal.agents.mirror import MirrorAverage
 from mjfrontal.agents.qnet import load_qnet
 from mjfrontal.agents.weights import WeightsError
 from mjfrontal.cli import main
@@ -86,6 +87,10 @@ def test_bad_member_counts_are_refused():
         Recipe("x", "", members=0)
     with pytest.raises(ValueError, match="members=2 with algorithm='pose'"):
         Recipe("x", "", algorithm="pose", members=2)
+    with pytest.raises(ValueError, match="mirror=True with members=1 \\(the mirror average is an ensemble's\\)"):
+        Recipe("x", "", mirror=True)
+    with pytest.raises(ValueError, match="mirror='yes' \\(expected True or False\\)"):
+        Recipe("x", "", members=2, mirror="yes")
     assert get_recipe("sim2real").member_seeds(3) == (7, 8, 9)  # the main job's seed 3, as shipped
     assert get_recipe("sim2real-24-4").member_seeds(3) == (3,)
 
@@ -96,7 +101,7 @@ def _same(a, b):
 
 
 def test_an_ensemble_recipe_trains_the_runs_of_its_member_seeds_and_resumes(tmp_path, cache_dir):
-    recipe = get_recipe("smoke").replace(name="smoke-pair", members=2)
+    recipe = get_recipe("smoke").replace(name="smoke-pair", members=2, mirror=True)
     out = tmp_path / "pair"
     summary = train(recipe, seed=2, out=out, cache_dir=cache_dir, progress=False, **SHORT)
     assert [m["out_dir"] for m in summary["members"]] == [str(out / "member1"), str(out / "member2")]
@@ -104,8 +109,9 @@ def test_an_ensemble_recipe_trains_the_runs_of_its_member_seeds_and_resumes(tmp_
     assert _same(out / "member2" / "best.safetensors", alone["best"]["path"])  # member 2 of seed 2 is seed 4
     assert json.loads((out / "member1" / "config.json").read_text())["seed"] == 3
     with safe_open(str(out / "best.safetensors"), "pt") as f:
-        assert {k: f.metadata()[k] for k in ("recipe", "seed", "member_seeds")} == {
-            "recipe": "smoke-pair", "seed": "2", "member_seeds": "3,4"}
+        assert {k: f.metadata()[k] for k in ("recipe", "seed", "member_seeds", "mirror")} == {
+            "recipe": "smoke-pair", "seed": "2", "member_seeds": "3,4", "mirror": "true"}
+    assert isinstance(make_agent(str(out / "best.safetensors")).net, MirrorAverage)
     ensemble = load_file(str(out / "best.safetensors"))
     member1 = load_file(str(out / "member1" / "best.safetensors"))
     assert all(torch.equal(ensemble[f"member0.{k}"], v) for k, v in member1.items())

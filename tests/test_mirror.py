@@ -19,7 +19,7 @@ def test_each_action_mirrors_to_the_opposite_pan_step():
     assert all(MIRRORED_ACTIONS[j] == i for i, j in enumerate(MIRRORED_ACTIONS))
 
 
-@pytest.mark.parametrize("model", ["sim2real-dqn.safetensors", "dqn-default-synthetic.safetensors"])
+@pytest.mark.parametrize("model", ["sim2real-dqn-v4.safetensors", "dqn-default-synthetic.safetensors"])
 def test_the_mirror_average_is_mirror_symmetric_where_the_network_is_not(model, synthetic_faces):
     agent = make_agent(str(MODELS / model))
     frames = agent.preprocess(torch.from_numpy(np.asarray(synthetic_faces.grid[:2].reshape(-1, 64, 64, 3))))
@@ -32,3 +32,55 @@ def test_the_mirror_average_is_mirror_symmetric_where_the_network_is_not(model, 
     assert plain_gap > 1e-2  # the trained network alone is not: the average changes what it does
     halves = 0.5 * (agent.net(frames) + agent.net(frames.flip(-1))[:, swap])
     torch.testing.assert_close(q, halves.detach(), rtol=1e-5, atol=1e-5)
+
+
+MEMBERS = [MODELS / "dqn-default-hpid.safetensors", MODELS / "dqn-default-synthetic.safetensors"]
+
+
+def test_an_ensemble_file_that_says_mirror_loads_as_its_mirror_average(tmp_path, synthetic_faces, capsys):
+    from mjfrontal.cli import main
+
+    out = tmp_path / "m.safetensors"
+    assert main(["ensemble", *map(str, MEMBERS), "--out", str(out), "--mirror"]) == 0
+    assert "mirror average" in capsys.readouterr().out
+    agent, plain = make_agent(str(out)), make_agent(str(MEMBERS[0]))
+    assert isinstance(agent.net, MirrorAverage) and not isinstance(plain.net, MirrorAverage)
+    frames = np.asarray(synthetic_faces.grid[:1].reshape(-1, 64, 64, 3))
+    swap = list(MIRRORED_ACTIONS)
+    for obs in frames[::7]:
+        np.testing.assert_allclose(agent.q_values(obs[:, ::-1].copy())[swap], agent.q_values(obs), rtol=1e-5,
+                                   atol=1e-5)
+
+
+def test_a_bad_mirror_flag_is_refused_by_name(tmp_path):
+    from safetensors.torch import load_file, save_file
+
+    from mjfrontal.agents.ensemble import ensemble_qnets
+    from mjfrontal.agents.weights import WeightsError
+
+    good = ensemble_qnets(MEMBERS, tmp_path / "e.safetensors")
+    bad = tmp_path / "bad.safetensors"
+    save_file(load_file(str(good)), str(bad), metadata={"format": "mjfrontal-qnet-ensemble-v1", "input": "rgb01",
+                                                         "layout": "NCHW", "members": "2", "mirror": "yes"})
+    with pytest.raises(WeightsError, match="bad.safetensors: metadata mirror='yes', expected 'true' or 'false'"):
+        make_agent(str(bad))
+
+
+def test_the_onnx_export_of_a_mirrored_ensemble_gives_its_q_values(tmp_path, synthetic_faces):
+    pytest.importorskip("onnxruntime", reason="the deploy extra (onnx, onnxruntime) is not installed")
+    from mjfrontal.agents.ensemble import ensemble_qnets
+    from mjfrontal.deploy import OnnxAgent, export_onnx
+
+    agent = make_agent(str(ensemble_qnets(MEMBERS, tmp_path / "e.safetensors", mirror=True)))
+    onnx = OnnxAgent(export_onnx(agent, tmp_path / "e.onnx"))
+    frames = np.asarray(synthetic_faces.grid[:1].reshape(-1, 64, 64, 3))
+    worst = max(np.abs(onnx.q_values(x) - agent.q_values(x)).max() for x in frames[::5])
+    assert worst < 1e-5, worst
+
+
+def test_the_shipped_sim2real_agent_is_flown_mirrored():
+    mirrored = make_agent(str(MODELS / "sim2real-dqn.safetensors"))
+    plain = make_agent(str(MODELS / "sim2real-dqn-v4.safetensors"))  # the same members, before rule 24-9
+    assert isinstance(mirrored.net, MirrorAverage) and not isinstance(plain.net, MirrorAverage)
+    assert all(torch.equal(a, b) for a, b in zip(mirrored.net.net.state_dict().values(),
+                                                 plain.net.state_dict().values(), strict=True))

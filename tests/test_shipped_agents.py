@@ -18,8 +18,10 @@ SHIPPED = [
     ("pose-hpid.safetensors", "hpid", "lookup", (15.45, 0.48, 3.51), (10.88, 6.75, 4.38)),
     ("pose-synthetic.safetensors", "synthetic", "lookup", (16.69, 0.48, 0.00), (16.15, 0.66, 1.17)),
     # trained on procedural heads alone (the sim-to-real set), scored on the real faces
-    # rule 24-7: three members (seeds 7, 8, 9), greedy on their mean Q-value
-    ("sim2real-dqn.safetensors", "hpid", "lookup", (6.65, 12.30, 11.52), (6.57, 10.65, 11.16)),
+    # rules 24-7 and 24-9: three members (seeds 7, 8, 9), greedy on the mirror average of their mean Q-value
+    ("sim2real-dqn.safetensors", "hpid", "lookup", (7.73, 13.11, 9.81), (7.23, 8.88, 10.71)),
+    # the same members before rule 24-9, not mirrored
+    ("sim2real-dqn-v4.safetensors", "hpid", "lookup", (6.65, 12.30, 11.52), (6.57, 10.65, 11.16)),
     # the main job's model until rule 24-7 (rule 24-4, one run, seed 1) and its trunk
     ("sim2real-dqn-v3.safetensors", "hpid", "lookup", (7.79, 11.64, 9.90), (9.12, 10.71, 6.84)),
     ("sim2real-pose.safetensors", "hpid", "lookup", (6.68, 12.75, 8.43), (8.58, 9.99, 5.61)),

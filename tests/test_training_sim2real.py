@@ -27,6 +27,7 @@ def test_the_main_job_trains_the_sim2real_set_without_an_hpid(monkeypatch):
     config = recipe.make_config(**overrides_of(args))
     assert recipe.name == "sim2real" and recipe.dataset == "sim2real"
     assert recipe.members == 3  # rule 24-7: three runs, one agent on their mean Q-value
+    assert recipe.mirror  # rule 24-9: flown as its mirror average
     assert config.select_on == "test" and config.augment_shift == 4
     # its DQN starts from a pose regressor fit first (its trunk stage), its convolutions frozen, for 37.5k steps
     assert recipe.stages == ("pose", "dqn") and recipe.trunk == {"epochs": 12}

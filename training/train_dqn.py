@@ -1,6 +1,6 @@
 """The main job: ``MUJOCO_GL=egl python training/train_dqn.py`` trains the recipe ``sim2real``: three
 members, each a pose trunk, then the paper's DQN, on the built-in sim-to-real set alone, and one agent greedy on
-their mean Q-value. ``--recipe paper|default|...`` picks another;
+their mean Q-value, flown as its mirror average. ``--recipe paper|default|...`` picks another;
 ``mjfrontal train`` is the same command (:mod:`mjfrontal.training.cli`)."""
 import sys
 

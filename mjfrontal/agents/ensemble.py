@@ -3,6 +3,8 @@
 The members' Q-values are averaged before the argmax, so an ensemble acts as one Q-network does
 (:class:`~mjfrontal.agents.policies.QNetworkAgent`). On disk it is one safetensors file: each member's state
 dict under ``member<i>.``, the member count, format and input convention in the metadata. No pickle.
+A file whose metadata says ``mirror=true`` loads as the ensemble's mirror average
+(:class:`~mjfrontal.agents.mirror.MirrorAverage`, rule 24-9).
 """
 from __future__ import annotations
 
@@ -14,6 +16,7 @@ import torch
 from safetensors.torch import save_file
 
 from ..files import atomic_write
+from .mirror import MirrorAverage
 from .network import TableINet
 from .policies import QNetworkAgent
 from .qnet import FORMAT as QNET_FORMAT
@@ -36,27 +39,31 @@ class QEnsemble(torch.nn.Module):
         return torch.stack([m(x) for m in self.members]).mean(0)
 
 
-def save_qnet_ensemble(members: Sequence[TableINet], path: str | os.PathLike, **metadata) -> Path:
-    """Write ``members`` (Q-networks) as one ensemble file, atomically."""
+def save_qnet_ensemble(members: Sequence[TableINet], path: str | os.PathLike, mirror: bool = False,
+                       **metadata) -> Path:
+    """Write ``members`` (Q-networks) as one ensemble file, atomically; ``mirror``: it loads as their mirror
+    average."""
     QEnsemble(members)  # the member count is checked before anything is written
     path = Path(path)
     tensors = {f"member{i}.{k}": v.detach().contiguous().clone()
                for i, net in enumerate(members) for k, v in net.state_dict().items()}
     with atomic_write(path) as tmp:
         save_file(tensors, str(tmp), metadata={"format": FORMAT, "input": INPUT, "layout": "NCHW",
-                                               "members": str(len(members)),
+                                               "members": str(len(members)), **({"mirror": "true"} if mirror else {}),
                                                **{k: str(v) for k, v in metadata.items()}})
     return path
 
 
-def ensemble_qnets(paths: Sequence[str | os.PathLike], out: str | os.PathLike, **metadata) -> Path:
+def ensemble_qnets(paths: Sequence[str | os.PathLike], out: str | os.PathLike, mirror: bool = False,
+                   **metadata) -> Path:
     """The ensemble of the Q-network files ``paths`` (``best.safetensors`` of runs), written to ``out`` with
-    ``metadata`` (default: the files' paths as ``sources``); every file is read and checked before ``out`` is
-    written."""
+    ``metadata`` (default: the files' paths as ``sources``); ``mirror``: it loads as their mirror average.
+    Every file is read and checked before ``out`` is written."""
     if len(paths) < 2:
         raise ValueError(f"an ensemble needs at least 2 Q-network files, got {len(paths)}")
     nets = [load_table_i(p, QNET_FORMAT, INPUT, n_outputs=5, what="mjfrontal Q-network") for p in paths]
-    return save_qnet_ensemble(nets, out, **(metadata or {"sources": ",".join(str(p) for p in paths)}))
+    return save_qnet_ensemble(nets, out, mirror,
+                              **(metadata or {"sources": ",".join(str(p) for p in paths)}))
 
 
 def load_qnet_ensemble(path: str | os.PathLike, name: str | None = None) -> QNetworkAgent:
@@ -66,9 +73,11 @@ def load_qnet_ensemble(path: str | os.PathLike, name: str | None = None) -> QNet
     if meta.get("format") != FORMAT or meta.get("input") != INPUT:
         raise WeightsError(f"{path}: not a mjfrontal Q-network ensemble (metadata format={meta.get('format')!r}, "
                            f"input={meta.get('input')!r}; expected {FORMAT!r}, {INPUT!r})")
-    count = meta.get("members", "")
+    count, mirror = meta.get("members", ""), meta.get("mirror", "false")
     if not count.isdigit() or int(count) < 2:
         raise WeightsError(f"{path}: metadata members={count!r}, expected a member count of at least 2")
+    if mirror not in ("true", "false"):
+        raise WeightsError(f"{path}: metadata mirror={mirror!r}, expected 'true' or 'false'")
     tensors = load_tensors(path)
     members = [TableINet(5) for _ in range(int(count))]
     expected = {f"member{i}.{k}": v for i, net in enumerate(members) for k, v in net.state_dict().items()}
@@ -76,6 +85,8 @@ def load_qnet_ensemble(path: str | os.PathLike, name: str | None = None) -> QNet
     for i, net in enumerate(members):
         prefix = f"member{i}."
         net.load_state_dict({k[len(prefix):]: v for k, v in tensors.items() if k.startswith(prefix)})
-    ensemble = QEnsemble(members).eval()
-    probe(ensemble, rgb01_preprocess, path)
+    ensemble: torch.nn.Module = QEnsemble(members)
+    if mirror == "true":
+        ensemble = MirrorAverage(ensemble)
+    probe(ensemble.eval(), rgb01_preprocess, path)
     return QNetworkAgent(ensemble, rgb01_preprocess, name=name or f"D-RL ensemble {path.name}")

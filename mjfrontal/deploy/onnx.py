@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from ..agents.network import TableINet
 from ..agents.policies import QNetworkAgent
 from ..agents.weights import check_finite, probe
 from ..data.grid import OBS_SHAPE
@@ -27,7 +28,7 @@ class _Deployed(torch.nn.Module):
     def __init__(self, agent: QNetworkAgent):
         super().__init__()
         self.net = copy.deepcopy(agent.net).eval()
-        convs = [member.features[0] for member in getattr(self.net, "members", [self.net])]
+        convs = [net.features[0] for net in self.net.modules() if isinstance(net, TableINet)]  # an ensemble's all
         a, d = _channel_affine(agent.preprocess)
         if a is None or any(conv.padding != (0, 0) for conv in convs):
             self.net, self.preprocess = agent.net, agent.preprocess  # not foldable: keep it as it is

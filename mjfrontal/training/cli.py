@@ -167,8 +167,9 @@ def run(args: argparse.Namespace) -> int:
                     dataset=args.dataset, cache_dir=args.cache_dir, resume=args.resume, progress=args.progress,
                     **{**started_with, **overrides_of(args, recipe)})
     if "members" in summary:  # an ensemble recipe
+        what = "the mirror average of their mean Q-value" if summary.get("mirror") else "their mean Q-value"
         print(f"trained {len(summary['members'])} members; run folder {summary['out_dir']}; the agent greedy on "
-              f"their mean Q-value -> {summary['best']}", file=sys.stderr)
+              f"{what} -> {summary['best']}", file=sys.stderr)
         return 0
     if "steps" not in summary:  # a pose regressor
         print(f"wrote {summary['path']}", file=sys.stderr)

@@ -51,6 +51,8 @@ class Recipe:
     :param members: DQN runs of this recipe, each with its own seed (its trunk's too), whose Q-networks make
         one agent greedy on their mean Q-value (:mod:`~mjfrontal.agents.ensemble`); seed s has the member
         seeds ``members * (s - 1) + 1`` to ``members * s``. 1: a single run
+    :param mirror: the ensemble flies its mirror average (:mod:`~mjfrontal.agents.mirror`, rule 24-9): its file
+        says ``mirror=true``
     """
     name: str
     summary: str
@@ -63,6 +65,7 @@ class Recipe:
     capture: Mapping[str, object] = field(default_factory=dict)
     threads: int = 1
     members: int = 1
+    mirror: bool = False
 
     def __post_init__(self):
         object.__setattr__(self, "config", dict(self.config))  # a copy: the recipe is not changed through it
@@ -81,6 +84,10 @@ class Recipe:
             bad.append(f"members={self.members!r} (expected an integer >= 1)")
         elif self.members > 1 and self.algorithm != "dqn":
             bad.append(f"members={self.members} with algorithm={self.algorithm!r} (an ensemble is of DQNs)")
+        if not isinstance(self.mirror, bool):
+            bad.append(f"mirror={self.mirror!r} (expected True or False)")
+        elif self.mirror and self.members < 2:
+            bad.append(f"mirror=True with members={self.members} (the mirror average is an ensemble's)")
         if self.capture and self.dataset != "sim2real":
             bad.append(f"capture with dataset={self.dataset!r} (the capture photographs the sim-to-real set)")
         if bad:
@@ -156,9 +163,11 @@ _FORMER_GEOMETRY: dict[str, object] = {"head_pitch": 0.0, "box_raise": 0.09, "bo
 _PAN_PITCH_24_5 = [-23.5, -30.5, -28.0, -20.5, -8.0, 0.0, 0.0, -7.0, -13.0, -23.5, -23.5, -23.0, -19.0]
 
 RECIPES: dict[str, Recipe] = {r.name: r for r in (
-    _main_job("sim2real", "the main job (rule 24-7): three members, each a pose trunk, then the DQN, on the "
-              "sim-to-real set alone (no real pixel), its held-out procedural persons picking the checkpoint; one "
-              "agent greedy on their mean Q-value", members=3),
+    _main_job("sim2real", "the main job (rules 24-7 and 24-9): three members, each a pose trunk, then the DQN, on "
+              "the sim-to-real set alone (no real pixel), its held-out procedural persons picking the checkpoint; "
+              "one agent greedy on the mirror average of their mean Q-value", members=3, mirror=True),
+    _main_job("sim2real-24-7", "the main job before rule 24-9: its three members' mean Q-value, not mirrored "
+              "(made sim2real-dqn-v4)", members=3),
     _main_job("sim2real-24-1", "the main job on rule 24-1's landmark geometry: label 0 seen from 14 deg below "
               "(the camera lowered), the box re-placed (not adopted; docs/sim2real-recipe.md)",
               capture=_LANDMARK_GEOMETRY),
@@ -292,7 +301,7 @@ def train(recipe: str | Recipe | None = None, *, seed: int | None = None, out: s
         if not (resume and (out / "config.json").is_file()):
             return _train_members(recipe, config.seed, out, resume, overrides, hpid=hpid, cache_dir=cache_dir,
                                   progress=progress)
-        recipe = recipe.replace(members=1)  # the folder holds one run (e.g. made without a recipe): resume it
+        recipe = recipe.replace(members=1, mirror=False)  # the folder holds one run: resume it
     _check_out(recipe, out, resume, stage_trunk)
     faces, real = load_data(recipe, hpid, cache_dir, progress)
     return _run(recipe, config, seed, out, resume, stage_trunk, faces, real, overrides, progress)
@@ -339,7 +348,7 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
                                 f"started in {out})")
     out.mkdir(parents=True, exist_ok=True)
     write_records(out, _record(recipe, seed, overrides))
-    member, seeds, summaries, loaded = recipe.replace(members=1), recipe.member_seeds(seed), [], None
+    member, seeds, summaries, loaded = recipe.replace(members=1, mirror=False), recipe.member_seeds(seed), [], None
     stage_trunk = member.trunk is not None and "init_from" not in overrides
     for i, member_seed in enumerate(seeds, 1):
         folder = out / f"member{i}"
@@ -354,9 +363,9 @@ def _train_members(recipe: Recipe, seed: int, out: Path, resume: bool, overrides
             write_records(folder, {MEMBER_SUMMARY: json.loads(json.dumps(summary, default=str))})
         summaries.append(json.loads(done.read_text()))
     best = ensemble_qnets([out / f"member{i}" / "best.safetensors" for i in range(1, recipe.members + 1)],
-                          out / "best.safetensors", recipe=recipe.name, seed=seed,
+                          out / "best.safetensors", recipe.mirror, recipe=recipe.name, seed=seed,
                           member_seeds=",".join(map(str, seeds)))
-    return {"out_dir": str(out), "members": summaries, "best": str(best)}
+    return {"out_dir": str(out), "members": summaries, "best": str(best), "mirror": recipe.mirror}
 
 
 def _check_out(recipe: Recipe, out: Path, resume: bool, stage_trunk: bool) -> None:
