@@ -28,7 +28,7 @@ class _Deployed(torch.nn.Module):
     def __init__(self, agent: QNetworkAgent):
         super().__init__()
         self.net = copy.deepcopy(agent.net).eval()
-        convs = [net.features[0] for net in self.net.modules() if isinstance(net, TableINet)]  # an ensemble's all
+        convs = [net.features[0] for net in self.net.modules() if isinstance(net, TableINet)]  # each member of an ensemble
         a, d = _channel_affine(agent.preprocess)
         if a is None or any(conv.padding != (0, 0) for conv in convs):
             self.net, self.preprocess = agent.net, agent.preprocess  # not foldable: keep it as it is
