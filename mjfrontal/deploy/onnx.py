@@ -28,7 +28,8 @@ class _Deployed(torch.nn.Module):
     def __init__(self, agent: QNetworkAgent):
         super().__init__()
         self.net = copy.deepcopy(agent.net).eval()
-        convs = [net.features[0] for net in self.net.modules() if isinstance(net, TableINet)]  # each member of an ensemble
+        # the first convolution of the network, or of each member of an ensemble (mirrored or not)
+        convs = [net.features[0] for net in self.net.modules() if isinstance(net, TableINet)]
         a, d = _channel_affine(agent.preprocess)
         if a is None or any(conv.padding != (0, 0) for conv in convs):
             self.net, self.preprocess = agent.net, agent.preprocess  # not foldable: keep it as it is
