@@ -3,6 +3,7 @@ on this machine, each with one CPU, so the two trials run on different nodes. A 
 with its seed, bit for bit; a node killed mid-trial (its raylet and every process under it, SIGKILL) loses the
 trial's progress since its last checkpoint only: the sweep run again resumes it and it still equals."""
 import os
+import secrets
 import shutil
 import signal
 import socket
@@ -33,11 +34,13 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
-def _env() -> dict:
+def _env(temp: Path) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_")}
     env.pop("MJFRONTAL_HPID", None)
-    # every node imports this checkout's mjfrontal, as each node of a real cluster has the package installed
-    return env | {"PYTHONPATH": str(REPO), "RAY_USAGE_STATS_ENABLED": "0", "OMP_NUM_THREADS": "1"}
+    # every node imports this checkout's mjfrontal, as each node of a real cluster has the package installed, and
+    # reads the cluster's one token (Ray's token authentication; a fresh machine has none in ~/.ray)
+    return env | {"PYTHONPATH": str(REPO), "RAY_USAGE_STATS_ENABLED": "0", "OMP_NUM_THREADS": "1",
+                  "RAY_AUTH_TOKEN_PATH": str(temp / "auth_token")}
 
 
 def _processes() -> dict[int, tuple[int, str]]:
@@ -75,7 +78,7 @@ def _kill(pids: set[int], sig=signal.SIGKILL) -> None:
 
 def _ray_start(temp: Path, *args) -> None:
     done = subprocess.run([str(Path(sys.executable).parent / "ray"), "start", "--num-cpus=1", f"--temp-dir={temp}",
-                           "--disable-usage-stats", *args], env=_env(), capture_output=True, text=True, timeout=120)
+                           "--disable-usage-stats", *args], env=_env(temp), capture_output=True, text=True, timeout=120)
     if done.returncode != 0:
         reason = f"ray start {' '.join(args)} failed: {done.stderr[-2000:]}"
         if CI:
@@ -89,6 +92,7 @@ def cluster():
     processes it started, by their ids: `ray stop` would stop every Ray on the machine."""
     temp = Path(tempfile.mkdtemp(prefix="mjf-ray-", dir="/tmp"))  # short: Ray's socket paths must fit 107 bytes
     port = _free_port()
+    (temp / "auth_token").write_text(secrets.token_hex(32))
     try:
         _ray_start(temp, "--head", f"--port={port}", "--include-dashboard=false", f"--dashboard-port={_free_port()}",
                    f"--ray-client-server-port={_free_port()}")
@@ -104,10 +108,10 @@ def cluster():
         shutil.rmtree(temp, ignore_errors=True)
 
 
-def _sweep(address: str, out: Path, cache_dir: Path) -> subprocess.Popen:
+def _sweep(address: str, temp: Path, out: Path, cache_dir: Path) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "mjfrontal.cli", "sweep", "--address", address, "--seed-list",
                              *map(str, SEEDS), "--out", str(out), "--cache-dir", str(cache_dir), *FLAGS[:-1]],
-                            cwd=REPO, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                            cwd=REPO, env=_env(temp), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
 
 
 def _finished(trial: Path) -> bool:
@@ -124,7 +128,7 @@ def test_a_sweep_on_a_two_node_cluster_survives_a_killed_node(cluster, synthetic
     address, temp, worker_raylet = cluster
     out = tmp_path / "sweep"
     trials = [out / f"smoke-seed{s}" for s in SEEDS]
-    sweep = _sweep(address, out, cache_dir)  # the trials read the procedural heads synthetic_faces put in cache_dir
+    sweep = _sweep(address, temp, out, cache_dir)  # the trials read the procedural heads in cache_dir
     deadline = time.monotonic() + 300
     while not all(list_checkpoints(t) and list_checkpoints(t)[-1].name >= "step_0000100" for t in trials):
         assert sweep.poll() is None and time.monotonic() < deadline, sweep.communicate()[0][-3000:]
@@ -137,14 +141,14 @@ def test_a_sweep_on_a_two_node_cluster_survives_a_killed_node(cluster, synthetic
     assert len(killed) == 1, log[-3000:]  # the trial on the head node went on to its end
     stopped_at = list_checkpoints(killed[0])[-1].name
 
-    again = _sweep(address, out, cache_dir)  # the head alone now: the finished trial read back, the other resumed
+    again = _sweep(address, temp, out, cache_dir)  # the head alone now: the finished trial read back, the other resumed
     log = again.communicate(timeout=300)[0]
     assert again.returncode == 0, log[-3000:]
     assert all(map(_finished, trials)) and stopped_at < "step_0000600"
     for seed, trial in zip(SEEDS, trials, strict=True):
         alone = tmp_path / f"train-seed{seed}"
         done = subprocess.run([sys.executable, "-m", "mjfrontal.cli", "train", "--seed", str(seed), "--out", str(alone),
-                               "--cache-dir", str(cache_dir), *FLAGS], cwd=REPO, env=_env(), capture_output=True,
+                               "--cache-dir", str(cache_dir), *FLAGS], cwd=REPO, env=_env(temp), capture_output=True,
                               text=True, timeout=300)
         assert done.returncode == 0, done.stderr[-3000:]
         assert (trial / "table3.csv").read_bytes() == (alone / "table3.csv").read_bytes(), trial

@@ -55,8 +55,9 @@ def test_shipped_agent_keeps_its_rows(name, data, backend, train_row, test_row, 
                            continuous=getattr(agent, "continuous", False))
     # the flown scene's continuous poses: a renderer built for another CPU may round a pixel otherwise; the
     # live 3D heads more so (their rows were measured by llvmpipe on an AVX-512 EPYC; the full heads' rows,
-    # measured on another CPU, came out 0.02-0.05 apart here)
-    tol = 0.0 if backend == "lookup" else 0.05 if data == "hpid" else 0.1
+    # measured on another CPU, came out 0.02-0.05 apart there, and an EPYC without AVX-512 flies
+    # ppo-synthetic's test tilt 0.12 lower)
+    tol = 0.0 if backend == "lookup" else 0.05 if data == "hpid" else 0.15
     for result, row in ((train, train_row), (test, test_row)):
         got = (result.mean_reward, result.mean_abs_tilt, result.mean_abs_pan)
         assert got == pytest.approx(row, abs=tol + 0.005), (result.split, got)
