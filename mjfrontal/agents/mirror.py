@@ -22,8 +22,9 @@ class MirrorAverage(torch.nn.Module):
     def __init__(self, net: torch.nn.Module):
         super().__init__()
         self.net = net
+        self.swap = list(MIRRORED_ACTIONS)  # once, not per frame
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         both = self.net(torch.cat([x, x.flip(-1)]))
         plain, mirrored = both[: len(x)], both[len(x):]
-        return 0.5 * (plain + mirrored[:, list(MIRRORED_ACTIONS)])
+        return 0.5 * (plain + mirrored[:, self.swap])
