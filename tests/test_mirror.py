@@ -84,3 +84,29 @@ def test_the_shipped_sim2real_agent_is_flown_mirrored():
     assert isinstance(mirrored.net, MirrorAverage) and not isinstance(plain.net, MirrorAverage)
     assert all(torch.equal(a, b) for a, b in zip(mirrored.net.net.state_dict().values(),
                                                  plain.net.state_dict().values(), strict=True))
+
+
+@pytest.mark.parametrize("model", ["sim2real-dqn.safetensors", "sim2real-dqn-v4.safetensors",
+                                   "dqn-default-synthetic.safetensors"])
+def test_an_agent_network_written_back_loads_as_the_same_network(model, tmp_path, synthetic_faces):
+    from mjfrontal.agents.adapt import adapt_batch_norm
+    from mjfrontal.agents.ensemble import save_q_network
+
+    agent = make_agent(str(MODELS / model))
+    images = np.asarray(synthetic_faces.grid[:2].reshape(-1, 64, 64, 3))
+    adapted = adapt_batch_norm(agent.net, images, agent.preprocess)  # what training/adapt_bn.py writes
+    again = make_agent(str(save_q_network(adapted, tmp_path / "a.safetensors", adapted_on="test")))
+    assert type(again.net) is type(agent.net)
+    assert all(torch.equal(a, b) for a, b in zip(again.net.state_dict().values(), adapted.state_dict().values(),
+                                                 strict=True))
+    assert not all(torch.equal(a, b) for a, b in zip(again.net.state_dict().values(),
+                                                     agent.net.state_dict().values(), strict=True))
+
+
+def test_a_single_network_flown_mirrored_has_no_file_and_is_refused(tmp_path):
+    from mjfrontal.agents.ensemble import save_q_network
+
+    agent = make_agent(str(MEMBERS[0]))
+    with pytest.raises(TypeError, match="m.safetensors: cannot write a MirrorAverage"):
+        save_q_network(MirrorAverage(agent.net), tmp_path / "m.safetensors")
+    assert not (tmp_path / "m.safetensors").exists()

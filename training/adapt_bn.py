@@ -16,10 +16,9 @@ import numpy as np
 
 from mjfrontal.agents import make_agent
 from mjfrontal.agents.adapt import adapt_batch_norm
-from mjfrontal.agents.ensemble import QEnsemble, save_qnet_ensemble
-from mjfrontal.agents.mirror import MirrorAverage
+from mjfrontal.agents.ensemble import save_q_network
 from mjfrontal.agents.policies import QNetworkAgent
-from mjfrontal.agents.qnet import rgb01_preprocess, save_qnet
+from mjfrontal.agents.qnet import rgb01_preprocess
 from mjfrontal.data import load_hpid
 
 PERSONS = range(1, 11)  # the development persons: the frames a team filmed without labels
@@ -41,13 +40,7 @@ def main(argv=None) -> int:
     adapted = adapt_batch_norm(agent.net, images, rgb01_preprocess)  # an ensemble: each member's statistics
     note = {"adapted_from": args.agent, "adapted_on": f"unlabeled real HPID crops of persons {PERSONS.start}-"
             f"{PERSONS.stop - 1} ({len(images)} images), AdaBN"}
-    mirror = isinstance(adapted, MirrorAverage)  # an ensemble flown mirrored stays so
-    if mirror:
-        adapted = adapted.net
-    if isinstance(adapted, QEnsemble):
-        save_qnet_ensemble(list(adapted.members), args.out, mirror, **note)
-    else:
-        save_qnet(adapted, args.out, **note)
+    save_q_network(adapted, args.out, **note)  # an ensemble flown mirrored stays so
     print(f"wrote {args.out}: batch norm statistics of {len(images)} unlabeled crops", file=sys.stderr)
     return 0
 

@@ -20,7 +20,7 @@ from .mirror import MirrorAverage
 from .network import TableINet
 from .policies import QNetworkAgent
 from .qnet import FORMAT as QNET_FORMAT
-from .qnet import INPUT, rgb01_preprocess
+from .qnet import INPUT, rgb01_preprocess, save_qnet
 from .weights import WeightsError, check_tensors, load_table_i, load_tensors, probe, read_metadata
 
 FORMAT = "mjfrontal-qnet-ensemble-v1"
@@ -52,6 +52,20 @@ def save_qnet_ensemble(members: Sequence[TableINet], path: str | os.PathLike, mi
                                                "members": str(len(members)), **({"mirror": "true"} if mirror else {}),
                                                **{k: str(v) for k, v in metadata.items()}})
     return path
+
+
+def save_q_network(net: torch.nn.Module, path: str | os.PathLike, **metadata) -> Path:
+    """Write a Q-network agent's network (:attr:`QNetworkAgent.net`: one Q-network, an ensemble, or an ensemble's
+    mirror average) atomically, in the file format that loads it back as the same network."""
+    mirror = isinstance(net, MirrorAverage)
+    inner = net.net if isinstance(net, MirrorAverage) else net
+    members = [m for m in inner.members if isinstance(m, TableINet)] if isinstance(inner, QEnsemble) else []
+    if isinstance(inner, QEnsemble) and len(members) == len(inner.members):
+        return save_qnet_ensemble(members, path, mirror, **metadata)
+    if isinstance(inner, TableINet) and not mirror:
+        return save_qnet(inner, path, **metadata)
+    raise TypeError(f"{path}: cannot write a {type(net).__name__}; expected a Table I Q-network, an ensemble of "
+                    "them, or an ensemble's mirror average")
 
 
 def ensemble_qnets(paths: Sequence[str | os.PathLike], out: str | os.PathLike, mirror: bool = False,
