@@ -26,6 +26,20 @@ def test_random_shift_moves_whole_pixels_and_repeats_per_seed():
         RandomShift(0)
 
 
+@pytest.mark.parametrize("pad", [1, 4, 16])
+def test_random_shift_is_kornias_random_crop_to_the_pixel_and_draw(pad):
+    import kornia.augmentation as K
+
+    crop, shift = K.RandomCrop((64, 64), padding=pad, padding_mode="replicate"), RandomShift(pad)
+    for seed, n in enumerate([32, 1, 7]):
+        obs = torch.randint(0, 256, (n, 3, 64, 64), dtype=torch.uint8)
+        torch.manual_seed(seed)
+        theirs, after_theirs = crop(obs.float()).round().to(torch.uint8), torch.rand(4)
+        torch.manual_seed(seed)
+        ours, after_ours = shift(obs), torch.rand(4)
+        assert torch.equal(ours, theirs) and torch.equal(after_ours, after_theirs)
+
+
 def _train(faces, shift: int):
     config = get_preset("smoke", bf16=False, augment_shift=shift, total_steps=300).resolved()
     env = make_env(config, faces)

@@ -4,6 +4,8 @@ Each speed-up is a flag of :class:`FastDoubleDQN` (DQNConfig's fields of the sam
 
 - ``bf16``: the conv blocks under bfloat16 autocast (CPUs with AVX512-BF16 / AMX), channels-last;
 - ``target_cache``: Q_target(s') of each replay entry kept until the target network next changes;
+- with frozen convolutions (:meth:`FastDoubleDQN.freeze`), the conv maps of each entry's next observation are kept
+  for the online network's double-Q argmax while the entry lives (the convolutions do not change);
 - ``fused``: the update outside autograd with the C++ kernels of :mod:`mjfrontal.accel` (compiled on first use);
 - ``td_thread``: the double-Q target on a second thread beside the training forward;
 - ``native``: with ``fused`` and ``target_cache``, each update one C++ call (:mod:`mjfrontal.accel.cpp_update`).
@@ -164,6 +166,8 @@ class FastDoubleDQN(DoubleDQN):
         n = self.replay_buffer.buffer_size
         self._tq = torch.zeros(n, int(cast(spaces.Discrete, self.action_space).n))  # SB3's DQN checks it
         self._tq_valid = np.zeros(n, dtype=bool)
+        self._maps: torch.Tensor | None = None  # the next observations' conv maps, with frozen convolutions
+        self._maps_valid = np.zeros(n, dtype=bool)
 
     def freeze(self, part: str) -> None:
         """Fix part of the online network (as after a trunk taken from a pose regressor): ``"convolutions"``
@@ -177,10 +181,12 @@ class FastDoubleDQN(DoubleDQN):
         extractor.features.requires_grad_(part == "none")
         extractor.hidden.requires_grad_(part != "trunk")
         extractor.frozen = part
+        self._maps_valid[:] = False
 
     def invalidate_caches(self, online: bool = True, target: bool = True) -> None:
         """Forget what was computed from a network's weights: call after they change (the optimizer step,
-        the target copy, a load). The folded inference weights are kept between such changes."""
+        the target copy, a load). The folded inference weights are kept between such changes, and the next
+        observations' conv maps while the convolutions are frozen (a load or :meth:`freeze` forgets them)."""
         if target:
             self._tq_valid[:] = False
         for net, flag in ((self.q_net, online), (self.q_net_target, target)):
@@ -194,6 +200,7 @@ class FastDoubleDQN(DoubleDQN):
     def set_parameters(self, *args, **kwargs) -> None:
         super().set_parameters(*args, **kwargs)
         self.invalidate_caches()
+        self._maps_valid[:] = False  # frozen or not, a load changes the convolutions
 
     def _on_step(self) -> None:
         super()._on_step()
@@ -204,6 +211,7 @@ class FastDoubleDQN(DoubleDQN):
         pos = replay_buffer.pos
         super()._store_transition(replay_buffer, buffer_action, new_obs, reward, dones, infos)
         self._tq_valid[pos] = False
+        self._maps_valid[pos] = False
 
     def _q_train(self, obs: torch.Tensor) -> torch.Tensor:
         """The online network's training forward on uint8 observations (batch statistics). With ``fused``
@@ -258,11 +266,32 @@ class FastDoubleDQN(DoubleDQN):
         return self._tq[inds]
 
     @torch.no_grad()
+    def _cached_next_maps(self, inds: np.ndarray) -> torch.Tensor:
+        """The online network's conv maps of the entries' next observations (frozen convolutions only: they
+        change with a load alone), each computed when first sampled and kept until the entry is overwritten."""
+        missing = np.unique(inds[~self._maps_valid[inds]])
+        if missing.size:
+            extractor = _extractor(self.q_net)
+            next_obs = torch.from_numpy(self.replay_buffer.next_observations[missing, 0])
+            maps = extractor.conv_maps(extractor.prepare(next_obs))
+            if self._maps is None:
+                self._maps = torch.zeros((len(self._maps_valid), *maps.shape[1:]), dtype=maps.dtype)
+            self._maps[missing] = maps
+            self._maps_valid[missing] = True
+        assert self._maps is not None  # filled above on the first call
+        return self._maps[inds]
+
+    @torch.no_grad()
     def td_target(self, next_obs: torch.Tensor, rewards: torch.Tensor, dones: torch.Tensor,
-                  next_q_target: torch.Tensor | None = None, folded: list | None = None) -> torch.Tensor:
+                  next_q_target: torch.Tensor | None = None, folded: list | None = None,
+                  next_maps: torch.Tensor | None = None) -> torch.Tensor:
         """DoubleDQN's target; ``folded``: the online network's folded inference weights, when taken
-        earlier (see ``td_thread``)."""
-        next_actions = self._q_eval(self.q_net, next_obs, folded).argmax(dim=1, keepdim=True)
+        earlier (see ``td_thread``); ``next_maps``: the online network's conv maps of ``next_obs``, when kept."""
+        if next_maps is not None:
+            next_q = self.q_net.q_net(_extractor(self.q_net)._dense(next_maps))
+        else:
+            next_q = self._q_eval(self.q_net, next_obs, folded)
+        next_actions = next_q.argmax(dim=1, keepdim=True)
         if next_q_target is None:
             next_q_target = self._q_eval(self.q_net_target, next_obs)
         return self._bootstrap(rewards, dones, next_q_target, next_actions)
@@ -281,6 +310,9 @@ class FastDoubleDQN(DoubleDQN):
 
     def _td_job(self, inds: np.ndarray, batch, folded: list | None) -> torch.Tensor:
         cached = self._cached_target_q(inds) if self.target_cache else None
+        if _extractor(self.q_net).frozen != "none":
+            return self.td_target(batch.next_observations, batch.rewards, batch.dones, cached,
+                                  next_maps=self._cached_next_maps(inds))
         if folded is None:
             folded = _extractor(self.q_net).folded_weights(s2d=self.fused)
         return self.td_target(batch.next_observations, batch.rewards, batch.dones, cached, folded)
