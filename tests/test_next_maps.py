@@ -60,3 +60,21 @@ def test_a_load_or_an_overwritten_entry_forgets_the_maps(tmp_path, billboard_fac
 def test_trained_convolutions_keep_no_maps(tmp_path, billboard_faces):
     model = _model(tmp_path, billboard_faces, "none")
     assert model._maps is None and not model._maps_valid.any()
+
+
+def test_the_kept_maps_are_saved_and_restored_with_a_checkpoint(tmp_path, billboard_faces):
+    """Saved, not recomputed on resume: a map computed in another batch can differ in its last bit."""
+    from mjfrontal.training.checkpoint import load_checkpoint, save_checkpoint
+
+    model = _model(tmp_path, billboard_faces, "convolutions")
+    assert model._maps is not None and model._maps_valid.any()
+    config = get_preset("smoke", freeze="convolutions", augment_shift=4, total_steps=400, bf16=False).resolved()
+    ckpt = save_checkpoint(model, tmp_path / "run", config.to_dict())
+    fresh = make_model(config, env := make_env(config, billboard_faces))
+    try:
+        assert fresh._maps is not None and not fresh._maps_valid.any()
+        load_checkpoint(fresh, ckpt)
+        assert np.array_equal(fresh._maps_valid, model._maps_valid)
+        assert torch.equal(fresh._maps[fresh._maps_valid], model._maps[model._maps_valid])
+    finally:
+        env.close()

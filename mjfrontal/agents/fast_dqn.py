@@ -166,7 +166,7 @@ class FastDoubleDQN(DoubleDQN):
         n = self.replay_buffer.buffer_size
         self._tq = torch.zeros(n, int(cast(spaces.Discrete, self.action_space).n))  # SB3's DQN checks it
         self._tq_valid = np.zeros(n, dtype=bool)
-        self._maps: torch.Tensor | None = None  # the next observations' conv maps, with frozen convolutions
+        self._maps: torch.Tensor | None = None  # the next observations' conv maps (float32), frozen convolutions only
         self._maps_valid = np.zeros(n, dtype=bool)
 
     def freeze(self, part: str) -> None:
@@ -182,6 +182,12 @@ class FastDoubleDQN(DoubleDQN):
         extractor.hidden.requires_grad_(part != "trunk")
         extractor.frozen = part
         self._maps_valid[:] = False
+        self._maps = None
+        if part != "none":
+            shape = cast(spaces.Box, self.observation_space).shape
+            with torch.no_grad():
+                maps = extractor.conv_maps(extractor.prepare(torch.zeros((1, *shape), dtype=torch.uint8)))
+            self._maps = torch.zeros((len(self._maps_valid), *maps.shape[1:]))
 
     def invalidate_caches(self, online: bool = True, target: bool = True) -> None:
         """Forget what was computed from a network's weights: call after they change (the optimizer step,
@@ -269,16 +275,13 @@ class FastDoubleDQN(DoubleDQN):
     def _cached_next_maps(self, inds: np.ndarray) -> torch.Tensor:
         """The online network's conv maps of the entries' next observations (frozen convolutions only: they
         change with a load alone), each computed when first sampled and kept until the entry is overwritten."""
+        assert self._maps is not None  # made by freeze
         missing = np.unique(inds[~self._maps_valid[inds]])
         if missing.size:
             extractor = _extractor(self.q_net)
             next_obs = torch.from_numpy(self.replay_buffer.next_observations[missing, 0])
-            maps = extractor.conv_maps(extractor.prepare(next_obs))
-            if self._maps is None:
-                self._maps = torch.zeros((len(self._maps_valid), *maps.shape[1:]), dtype=maps.dtype)
-            self._maps[missing] = maps
+            self._maps[missing] = extractor.conv_maps(extractor.prepare(next_obs)).float()  # the dense input's dtype
             self._maps_valid[missing] = True
-        assert self._maps is not None  # filled above on the first call
         return self._maps[inds]
 
     @torch.no_grad()

@@ -36,9 +36,11 @@ from ..files import follow_umask
 VERSION = 1
 FILES = ("model.safetensors", "optimizer.safetensors", "replay.npz", "state.json")
 BUFFER_ARRAYS = ("observations", "next_observations", "actions", "rewards", "dones", "timeouts")
-# DoubleDQN's Q_target(s') of each replay entry and whether it is still valid. Saved, not recomputed: each value
-# was computed in the batch of entries missing at its update, and a conv's result depends on its batch's size.
-CACHE_ARRAYS = {"target_q": "_tq", "target_q_valid": "_tq_valid"}
+# DoubleDQN's Q_target(s') of each replay entry and whether it is still valid, and with frozen convolutions the
+# next observation's conv maps. Saved, not recomputed: each value was computed in the batch of entries missing
+# at its update, and a conv's result depends on its batch's size.
+CACHE_ARRAYS = {"target_q": "_tq", "target_q_valid": "_tq_valid",
+                "next_maps": "_maps", "next_maps_valid": "_maps_valid"}
 PREFIX = "step_"
 
 
@@ -116,7 +118,7 @@ def save_checkpoint(model, out_dir: str | os.PathLike, config: dict, keep: int =
     arrays |= {"pos": np.asarray(buffer.pos), "full": np.asarray(buffer.full),
                "np_global_keys": np_state[1], "torch_rng": torch.get_rng_state().numpy()}
     arrays |= {name: _as_numpy(getattr(model, attr))[:n] for name, attr in CACHE_ARRAYS.items()
-               if hasattr(model, attr)}
+               if getattr(model, attr, None) is not None}
     np.savez(tmp / "replay.npz", **arrays)
 
     env = _base_env(model)
@@ -262,12 +264,13 @@ def _check_replay(arrays: dict, path: Path) -> None:
     """Refuse the replay.npz values a resumed run would learn from that no run can have written: a non-finite
     reward, done or timeout, or a non-finite value in a valid entry of the target cache. An invalid entry
     keeps whatever Q_target(s') it held (zeros, or a value of an older target network) and is computed again
-    before it is read, so its value is not checked."""
+    before it is read, so its value is not checked; the same for the next observations' conv maps."""
     check_finite({name: arrays[name] for name in BUFFER_ARRAYS if name in arrays}, path, CheckpointError)
-    q, valid = arrays.get("target_q"), arrays.get("target_q_valid")
-    # (a mask that does not fit the cache is named by _restore_cache)
-    if q is not None and valid is not None and valid.dtype == bool and valid.shape == q.shape[:1]:
-        check_finite({"target_q[target_q_valid]": q[valid]}, path, CheckpointError)
+    for values, mask in (("target_q", "target_q_valid"), ("next_maps", "next_maps_valid")):
+        q, valid = arrays.get(values), arrays.get(mask)
+        # (a mask that does not fit the cache is named by _restore_cache)
+        if q is not None and valid is not None and valid.dtype == bool and valid.shape == q.shape[:1]:
+            check_finite({f"{values}[{mask}]": q[valid]}, path, CheckpointError)
 
 
 def _filled(capacity: int, pos, full) -> int:
@@ -286,8 +289,8 @@ def _fill(mine: np.ndarray, saved: np.ndarray, n: int) -> bool:
 
 def _restore_cache(model, arrays: dict, path: Path) -> None:
     for name, attr in CACHE_ARRAYS.items():
-        if not hasattr(model, attr) or name not in arrays:  # (a checkpoint from before the cache was saved:
-            continue                                        # it starts empty, recomputed, not to the bit)
+        if getattr(model, attr, None) is None or name not in arrays:
+            continue  # (a checkpoint from before the cache was saved: it starts empty, recomputed, not to the bit)
         mine = _as_numpy(getattr(model, attr))
         n = _filled(len(mine), arrays["pos"], arrays["full"])
         if not _fill(mine, arrays[name], n):
