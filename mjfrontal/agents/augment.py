@@ -3,9 +3,9 @@
 ``RandomShift`` is DrQ's random shift (Kostrikov, Yarats & Fergus 2020): each observation padded by ``pad``
 pixels, its border replicated, and cropped back to 64x64 at a random offset. The offsets are kornia's
 ``RandomCrop`` draws; the crop itself is a slice of the replicate-padded uint8 images, which gives kornia's crop
-exactly without its float round trip and affine bookkeeping. The DQN applies
-it as SVEA does (Hansen, Su & Wang 2021): only to the online network's Q estimate, while the double-Q target is
-computed on the clean next observations (so the target cache stays valid).
+exactly without its float round trip and affine bookkeeping. The DQN applies it as SVEA does (Hansen, Su &
+Wang 2021): only to the online network's Q estimate, while the double-Q target is computed on the clean next
+observations (so the target cache stays valid).
 """
 from __future__ import annotations
 
